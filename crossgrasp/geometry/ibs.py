@@ -1,0 +1,465 @@
+"""The sampled Interaction Bisector Surface (IBS) between a hand and a scene, from two point clouds, in numpy.
+
+The IBS is the set of points equally far from the hand and from the scene (object + table). The paper samples it inside
+a sphere of radius 0.18 m around the palm centre: the sphere's bounding box is cut into cells (v = 20 half-cells each
+side of the centre, 41^3 cell centres, 9 mm apart), a cell centre x belongs to the IBS when |d_hand(x) - d_scene(x)| is
+below a threshold, cells far from the bisector are never evaluated, the kept points are moved onto the exact bisector
+of their two nearest sites, and the set is resampled to n = 4096 points (../shared/PAPER_FACTS.md section 2).
+
+How "far cells are never evaluated" is done here (our design; the predecessor grew a region from a seed)
+    f(x) = d_hand(x) - d_scene(x) is 2-Lipschitz, because the distance to any point set is 1-Lipschitz. A coarse grid
+    (stride S cells) is evaluated first; a coarse point p can have a fine cell x with |f(x)| <= tau within its cube
+    (half-width S/2 cells, so |x - p| <= sqrt(3) S h / 2) only if |f(p)| <= tau + sqrt(3) S h. Points failing that
+    bound are dropped with their whole cube, the others are split into their 27 children at stride S/2, down to stride
+    1. The result is *exactly* the candidate set of the dense grid (tested against `ibs_dense_reference`), found with
+    a small fraction of the distance queries, and unlike region growing it cannot miss a part of the IBS that is not
+    connected to a seed (e.g. between the table and the back of the hand).
+
+Inside points
+    Distances to point clouds are unsigned, so the medial axis of a thick object (points deep inside it, equally far
+    from two of its faces and from the hand) could pass the test. With normals given, a candidate deeper than
+    `max_inside_depth` inside the scene (or the hand) is dropped: (x - b) . n_b < 0 for its nearest scene point b
+    marks "inside". Shallow inside points are kept on purpose: they are the bisector of a finger that penetrates the
+    object, and the reward's collision test needs them.
+
+Refinement (closed form)
+    For a candidate x with nearest hand site a and scene site b (distances d_a, d_b), moving x by t toward the farther
+    site, t = (d_far^2 - d_near^2) / (2 (d_far - d_near cos theta)), theta the angle between the two unit vectors,
+    puts it on the bisector plane of a and b; the nearest sites are then queried again (`refine_steps` times).
+
+Shapes: every point array is (N, 3) in one common frame (the world frame in crossgrasp).
+
+Example:
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> hand = rng.normal(size=(2000, 3)) * 0.01 + [0.0, 0.0, 0.06]  # a blob 6 cm above
+    >>> g = np.linspace(-0.2, 0.2, 50)
+    >>> table = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), -1).reshape(-1, 3)
+    >>> ibs = IBSSampler(IBSConfig(num_points=512)).sample(np.array([0.0, 0.0, 0.06]), hand, table)
+    >>> ibs.points.shape, bool(ibs.valid)
+    ((512, 3), True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pykdtree.kdtree import KDTree
+
+__all__ = ["IBS", "IBSConfig", "IBSSampler", "ibs_contacts", "ibs_dense_reference", "ibs_feature_dim", "ibs_features"]
+
+_OFFSETS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
+
+
+@dataclasses.dataclass(frozen=True)
+class IBSConfig:
+    """IBS sampling parameters (defaults: the paper's, in metres).
+
+    Attributes:
+        radius: the sampling sphere around the palm centre (m).
+        v: half-cells per side: the grid has 2v + 1 cells per axis, spacing radius / v.
+        threshold: a cell centre is a candidate when |d_hand - d_scene| <= threshold x spacing.
+        num_points: the output is resampled to this many points.
+        refine_steps: closed-form steps toward the bisector (the paper: one; 0 keeps the cell centres).
+        max_inside_depth: candidates deeper than this x spacing inside the scene or the hand are dropped (needs normals).
+        coarsest_stride: stride (in cells, a power of 2) of the first grid evaluated; 0 picks the largest <= v / 2.
+        prune_eps: cells are pruned with (1 + prune_eps)-approximate nearest neighbours (interval bounds keep the
+            pruning exact); the kept candidates are always decided with exact distances. 0 makes every query exact.
+    """
+
+    radius: float = 0.18
+    v: int = 20
+    threshold: float = 1.0
+    num_points: int = 4096
+    refine_steps: int = 1
+    max_inside_depth: float = 1.0
+    coarsest_stride: int = 0
+    prune_eps: float = 0.5
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not (self.radius > 0 and math.isfinite(self.radius)):
+            problems.append(f"radius must be a positive finite length in metres, got {self.radius!r}")
+        if self.v < 1:
+            problems.append(f"v must be >= 1 half-cells per side, got {self.v!r}")
+        if not self.threshold > 0:
+            problems.append(f"threshold must be > 0 (in cells), got {self.threshold!r}")
+        if self.num_points < 1:
+            problems.append(f"num_points must be >= 1, got {self.num_points!r}")
+        if self.refine_steps < 0:
+            problems.append(f"refine_steps must be >= 0, got {self.refine_steps!r}")
+        if not self.prune_eps >= 0:
+            problems.append(f"prune_eps must be >= 0, got {self.prune_eps!r}")
+        if self.coarsest_stride < 0 or (self.coarsest_stride & (self.coarsest_stride - 1)):
+            problems.append(f"coarsest_stride must be 0 (automatic) or a power of 2, got {self.coarsest_stride!r}")
+        if problems:
+            raise ValueError("invalid IBSConfig: " + "; ".join(problems))
+
+    @property
+    def spacing(self) -> float:
+        """Cell spacing h (m)."""
+        return self.radius / self.v
+
+    @property
+    def stride(self) -> int:
+        """The coarsest stride actually used."""
+        if self.coarsest_stride:
+            return self.coarsest_stride
+        s = 1
+        while s * 2 <= self.v / 2:
+            s *= 2
+        return s
+
+
+@dataclasses.dataclass
+class IBS:
+    """A sampled IBS (all arrays have `num_points` rows; rows are meaningless when `valid` is False).
+
+    Attributes:
+        points: (n, 3) positions.
+        d_hand, d_scene: (n,) distances to the nearest hand and scene point.
+        hand_index, scene_index: (n,) indices of those nearest points in the input clouds.
+        u_hand, u_scene: (n, 3) unit vectors from each point toward its nearest hand / scene point.
+        count: distinct IBS points found before resampling (0 when there is none).
+        evaluated: cell centres whose distances were computed (the cost measure of the narrow band).
+        valid: False when no IBS point exists in the sphere (the hand far from everything, or an empty cloud): every
+            array is then zero-filled, which is the documented padding.
+    """
+
+    points: np.ndarray
+    d_hand: np.ndarray
+    d_scene: np.ndarray
+    hand_index: np.ndarray
+    scene_index: np.ndarray
+    u_hand: np.ndarray
+    u_scene: np.ndarray
+    count: int
+    evaluated: int
+    valid: bool
+
+    @classmethod
+    def empty(cls, n: int, evaluated: int = 0) -> IBS:
+        z3, z1 = np.zeros((n, 3)), np.zeros(n)
+        zi = np.zeros(n, dtype=np.int64)
+        return cls(z3, z1, z1.copy(), zi, zi.copy(), z3.copy(), z3.copy(), 0, evaluated, False)
+
+
+def _check_cloud(name: str, pts: np.ndarray | None, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    pts = np.asarray(pts, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"{name} must be an (N, 3) array of points, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"{name} has non-finite coordinates ({int((~np.isfinite(pts)).any(1).sum())} points)")
+    if normals is not None:
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != pts.shape:
+            raise ValueError(f"{name} normals must have the points' shape {pts.shape}, got {normals.shape}")
+    return pts, normals
+
+
+class _Cloud:
+    """A point cloud with its KD-tree and optional unit normals."""
+
+    def __init__(self, pts: np.ndarray, normals: np.ndarray | None) -> None:
+        self.pts, self.normals = pts, normals
+        self.tree = KDTree(pts) if len(pts) else None
+
+    def query(self, x: np.ndarray, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        if len(x) == 0:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        d, i = self.tree.query(x, k=1, eps=eps)
+        return d.astype(np.float64), i.astype(np.int64)
+
+    def depth_inside(self, x: np.ndarray, idx: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(M,) how deep x lies inside the surface (0 when outside, or when there are no normals)."""
+        if self.normals is None:
+            return np.zeros(len(x))
+        side = np.einsum("ij,ij->i", x - self.pts[idx], self.normals[idx])
+        return np.where(side < 0, d, 0.0)
+
+
+class IBSSampler:
+    """Samples the IBS of a hand and a scene; keeps the scene's KD-tree while the scene cloud is unchanged.
+
+    Args:
+        config: sampling parameters.
+        seed: seeds the resampling to `num_points`.
+    """
+
+    def __init__(self, config: IBSConfig | None = None, *, seed: int = 0) -> None:
+        self.config = config or IBSConfig()
+        self.rng = np.random.default_rng(seed)
+        self._scene: _Cloud | None = None
+
+    def _scene_cloud(self, pts: np.ndarray, normals: np.ndarray | None) -> _Cloud:
+        s = self._scene
+        same = (
+            s is not None
+            and s.pts.shape == pts.shape
+            and np.array_equal(s.pts, pts)
+            and ((normals is None and s.normals is None) or (normals is not None and s.normals is not None))
+            and (normals is None or np.array_equal(s.normals, normals))
+        )
+        if not same:
+            self._scene = _Cloud(pts, normals)
+        return self._scene
+
+    def sample(
+        self,
+        centre: np.ndarray,
+        hand_points: np.ndarray,
+        scene_points: np.ndarray,
+        *,
+        hand_normals: np.ndarray | None = None,
+        scene_normals: np.ndarray | None = None,
+    ) -> IBS:
+        """The IBS inside the sphere around `centre` (3,), resampled to `config.num_points` rows."""
+        cfg = self.config
+        hand_points, hand_normals = _check_cloud("hand_points", hand_points, hand_normals)
+        scene_points, scene_normals = _check_cloud("scene_points", scene_points, scene_normals)
+        centre = np.asarray(centre, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(centre)):
+            raise ValueError(f"centre must be a finite 3-vector, got {centre}")
+        if len(hand_points) == 0 or len(scene_points) == 0:
+            return IBS.empty(cfg.num_points)
+        hand = _Cloud(hand_points, hand_normals)
+        scene = self._scene_cloud(scene_points, scene_normals)
+        cand, evaluated = _narrow_band(centre, hand, scene, cfg)
+        return _finish(cand, hand, scene, cfg, self.rng, evaluated)
+
+
+def _evaluate(centre, idx, h, hand: _Cloud, scene: _Cloud, eps: float = 0.0):
+    x = centre + idx * h
+    dh, ih = hand.query(x, eps)
+    ds, is_ = scene.query(x, eps)
+    return x, dh, ih, ds, is_
+
+
+def _may_be_within(dh: np.ndarray, ds: np.ndarray, eps: float, bound: float) -> np.ndarray:
+    """Whether |d_hand - d_scene| <= bound is possible given (1 + eps)-approximate distances (d <= d_approx <= (1+eps) d)."""
+    lo = dh / (1 + eps) - ds  # smallest possible f
+    hi = dh - ds / (1 + eps)  # largest possible f
+    return (lo <= bound) & (hi >= -bound)
+
+
+def _narrow_band(centre: np.ndarray, hand: _Cloud, scene: _Cloud, cfg: IBSConfig):
+    """The candidates (cell centres with |f| <= tau inside the sphere) with their exact queries, and the cells evaluated.
+
+    Returns ((x, d_hand, hand_index, d_scene, scene_index) or None, evaluated).
+
+    A stride-S lattice point p stands for every finest cell that can descend from it, |x - p|_inf <= S - 1, so it
+    is kept when |f(p)| <= tau + 2 sqrt(3) (S - 1) h may hold (f is 2-Lipschitz). Its 27 children c at stride S/2 get
+    a tighter, one-sided bound from p's nearest sites a, b: d_hand(c) <= |c - a| and d_hand(c) >= d_hand(p) - |c - p|
+    (the same for the scene), so f(c) lies in [d_hand(p) - |c - p| - |c - b|, |c - a| - d_scene(p) + |c - p|]. A
+    child is evaluated only when every stride-S point whose cube (half-width S/2) contains it was kept and none of their
+    bounds rules it out; by induction no ancestor of a candidate is ever skipped, so the result equals the dense grid's.
+    Strides >= 4 use (1 + prune_eps)-approximate neighbours (lower bounds divided by 1 + prune_eps); strides 2 and 1
+    are exact, since their bounds are tight enough for the approximation to cost more evaluations than it saves.
+    """
+    h, v, tau = cfg.spacing, cfg.v, cfg.threshold * cfg.spacing
+    S = cfg.stride
+    top = math.ceil(v / S) * S
+    r = np.arange(-top, top + 1, S)
+    idx = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    evaluated = 0
+    width = 2 * top + 1
+    while True:
+        reach = math.sqrt(3) * (S - 1)
+        idx = idx[np.linalg.norm(idx, axis=1) <= v + reach]  # no descendant inside the sphere
+        if len(idx) == 0:
+            return None, evaluated
+        e = cfg.prune_eps if S >= 4 else 0.0  # approximate where the bounds are loose anyway
+        x, dh, ih, ds, is_ = _evaluate(centre, idx, h, hand, scene, e)
+        evaluated += len(idx)
+        if S == 1:
+            c = np.abs(dh - ds) <= tau
+            return (x[c], dh[c], ih[c], ds[c], is_[c]), evaluated
+        k = _may_be_within(dh, ds, e, tau + 2 * reach * h)
+        idx, x, a, b = idx[k], x[k], hand.pts[ih[k]], scene.pts[is_[k]]
+        dh_lo, ds_lo = dh[k] / (1 + e), ds[k] / (1 + e)
+        S //= 2
+        bound = tau + 2 * math.sqrt(3) * (S - 1) * h
+        child = idx[:, None, :] + S * _OFFSETS[None]  # (P, 27, 3)
+        xc = centre + child * h
+        step = np.linalg.norm(_OFFSETS, axis=1)[None] * S * h  # |c - p|
+        hi = np.linalg.norm(xc - a[:, None], axis=-1) - ds_lo[:, None] + step
+        lo = dh_lo[:, None] - step - np.linalg.norm(xc - b[:, None], axis=-1)
+        ok = ((lo <= bound) & (hi >= -bound)).reshape(-1)
+        child = child.reshape(-1, 3)
+        inside = np.all(np.abs(child) <= top, axis=1)
+        child, ok = child[inside], ok[inside]
+        key = ((child[:, 0] + top) * width + child[:, 1] + top) * width + child[:, 2] + top
+        _, first, n_ok = np.unique(key[ok], return_index=True, return_counts=True)
+        cells = child[ok][first]
+        parents = 1 << ((cells % (2 * S)) != 0).sum(1)  # lattice points of stride 2S whose cube holds the cell
+        idx = cells[n_ok == parents]  # every parent was kept and none rules the cell out
+
+
+def _finish(cand, hand: _Cloud, scene: _Cloud, cfg: IBSConfig, rng, evaluated: int) -> IBS:
+    """Drop deep inside points, refine onto the bisector, resample to `num_points`."""
+    h, n = cfg.spacing, cfg.num_points
+    if cand is None or len(cand[0]) == 0:
+        return IBS.empty(n, evaluated)
+    x, dh, ih, ds, is_ = cand
+    limit = cfg.max_inside_depth * h
+    keep = (scene.depth_inside(x, is_, ds) <= limit) & (hand.depth_inside(x, ih, dh) <= limit)
+    x, dh, ih, ds, is_ = x[keep], dh[keep], ih[keep], ds[keep], is_[keep]
+    if len(x) == 0:
+        return IBS.empty(n, evaluated)
+    for _ in range(cfg.refine_steps):
+        x = _bisector_step(x, hand.pts[ih], dh, scene.pts[is_], ds)
+        dh, ih = hand.query(x)
+        ds, is_ = scene.query(x)
+    m = len(x)
+    pick = rng.choice(m, n, replace=False) if m >= n else np.concatenate([np.arange(m), rng.integers(m, size=n - m)])
+    x, dh, ih, ds, is_ = x[pick], dh[pick], ih[pick], ds[pick], is_[pick]
+    u_h = _unit(hand.pts[ih] - x, dh)
+    u_s = _unit(scene.pts[is_] - x, ds)
+    return IBS(x, dh, ds, ih, is_, u_h, u_s, m, evaluated, True)
+
+
+def _unit(vec: np.ndarray, norm: np.ndarray) -> np.ndarray:
+    return vec / np.maximum(norm, 1e-12)[:, None]
+
+
+def _bisector_step(x: np.ndarray, a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray) -> np.ndarray:
+    """Move each x toward its farther site onto the bisector plane of its two sites a (hand) and b (scene)."""
+    ua, ub = _unit(a - x, da), _unit(b - x, db)
+    a_far = da >= db
+    d_far, d_near = np.where(a_far, da, db), np.where(a_far, db, da)
+    u_far = np.where(a_far[:, None], ua, ub)
+    cos = np.einsum("ij,ij->i", ua, ub)
+    denom = d_far - d_near * cos
+    t = np.where(denom > 1e-12, (d_far**2 - d_near**2) / (2 * np.maximum(denom, 1e-12)), 0.0)
+    return x + t[:, None] * u_far
+
+
+def ibs_dense_reference(
+    centre: np.ndarray,
+    hand_points: np.ndarray,
+    scene_points: np.ndarray,
+    config: IBSConfig | None = None,
+    *,
+    hand_normals: np.ndarray | None = None,
+    scene_normals: np.ndarray | None = None,
+    brute_force: bool = True,
+    seed: int = 0,
+) -> IBS:
+    """The same IBS from every cell of the dense grid inside the sphere (no pruning), for tests and benchmarks.
+
+    With `brute_force` the nearest neighbours come from exhaustive distance computation (chunked), otherwise from the
+    same KD-trees as `IBSSampler`. The candidate set before refinement equals the narrow band's exactly.
+    """
+    cfg = config or IBSConfig()
+    hand_points, hand_normals = _check_cloud("hand_points", hand_points, hand_normals)
+    scene_points, scene_normals = _check_cloud("scene_points", scene_points, scene_normals)
+    centre = np.asarray(centre, dtype=np.float64).reshape(3)
+    hand, scene = _Cloud(hand_points, hand_normals), _Cloud(scene_points, scene_normals)
+    if brute_force:
+        hand.query = lambda x, eps=0.0, c=hand: _brute_nn(x, c.pts)  # type: ignore[method-assign]
+        scene.query = lambda x, eps=0.0, c=scene: _brute_nn(x, c.pts)  # type: ignore[method-assign]
+    r = np.arange(-cfg.v, cfg.v + 1)
+    idx = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    idx = idx[np.linalg.norm(idx, axis=1) <= cfg.v]
+    x, dh, ih, ds, is_ = _evaluate(centre, idx, cfg.spacing, hand, scene)
+    c = np.abs(dh - ds) <= cfg.threshold * cfg.spacing
+    return _finish((x[c], dh[c], ih[c], ds[c], is_[c]), hand, scene, cfg, np.random.default_rng(seed), len(idx))
+
+
+def _brute_nn(x: np.ndarray, pts: np.ndarray, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    d = np.empty(len(x))
+    i = np.empty(len(x), dtype=np.int64)
+    p2 = np.einsum("ij,ij->i", pts, pts)
+    for s in range(0, len(x), chunk):
+        q = x[s : s + chunk]
+        d2 = np.einsum("ij,ij->i", q, q)[:, None] - 2 * q @ pts.T + p2[None]
+        j = np.argmin(d2, axis=1)
+        i[s : s + chunk] = j
+        d[s : s + chunk] = np.linalg.norm(q - pts[j], axis=1)
+    return d, i
+
+
+def ibs_feature_dim(num_components: int, unit_vectors: bool = False) -> int:
+    """Channels per IBS point: xyz, d_s, d_g, b_s, one-hot c_g (K+1), a_g, and optionally the two unit vectors."""
+    return 3 + 3 + num_components + 1 + (6 if unit_vectors else 0)
+
+
+def ibs_features(
+    ibs: IBS,
+    palm_frame: np.ndarray,
+    hand_component: np.ndarray,
+    hand_side: np.ndarray,
+    scene_is_object: np.ndarray,
+    num_components: int,
+    *,
+    unit_vectors: bool = False,
+) -> np.ndarray:
+    """(n, F) per-point features of the paper, F = `ibs_feature_dim(num_components, unit_vectors)`.
+
+    Columns: xyz in the palm frame (3; origin the palm centre, axes the hand's), d_s, d_g, b_s (the nearest scene point
+    is on the object), one-hot c_g over the K+1 components of the nearest hand point, a_g (its rest-pose normal . d_up),
+    then optionally the unit vectors toward the nearest hand and scene points, in the palm frame (6).
+    All zeros when `ibs.valid` is False.
+
+    Args:
+        palm_frame: (4, 4) the palm frame in the points' frame.
+        hand_component: (Nh,) component id of each hand point (0 = palm, k = finger k).
+        hand_side: (Nh,) a_g of each hand point.
+        scene_is_object: (Ns,) bool per scene point.
+    """
+    n = len(ibs.points)
+    out = np.zeros((n, ibs_feature_dim(num_components, unit_vectors)), dtype=np.float32)
+    if not ibs.valid:
+        return out
+    R, t = palm_frame[:3, :3], palm_frame[:3, 3]
+    out[:, 0:3] = (ibs.points - t) @ R
+    out[:, 3] = ibs.d_scene
+    out[:, 4] = ibs.d_hand
+    out[:, 5] = np.asarray(scene_is_object)[ibs.scene_index]
+    comp = np.asarray(hand_component)[ibs.hand_index]
+    out[np.arange(n), 6 + comp] = 1.0
+    out[:, 6 + num_components] = np.asarray(hand_side)[ibs.hand_index]
+    if unit_vectors:
+        c = 7 + num_components
+        out[:, c : c + 3] = ibs.u_hand @ R
+        out[:, c + 3 : c + 6] = ibs.u_scene @ R
+    return out
+
+
+def ibs_contacts(
+    ibs: IBS,
+    hand_component: np.ndarray,
+    hand_side: np.ndarray,
+    scene_is_object: np.ndarray,
+    num_components: int,
+    *,
+    scene_normals: np.ndarray | None = None,
+    near_distance: float = 0.005,
+    min_inside: int = 3,
+    inside_cos: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-component near-contact, inner near-contact counts (K+1,) and collision flags (K+1,) of the reward.
+
+    A near-contact is an IBS point closer than `near_distance` to the object (its nearest scene point is on the object),
+    counted for the component of its nearest hand point; "inner" when that hand point's a_g > 0. A component collides
+    when more than `min_inside` of its near-contacts are inside the object: the object's normal at the nearest object
+    point . the unit vector toward it > `inside_cos` (needs `scene_normals`; without them no collision is reported).
+    Counted over the resampled points, as the predecessor did.
+    """
+    K1 = num_components
+    zeros = np.zeros(K1, dtype=np.int64)
+    if not ibs.valid:
+        return zeros, zeros.copy(), np.zeros(K1, dtype=bool)
+    on_obj = np.asarray(scene_is_object, dtype=bool)[ibs.scene_index]
+    near = on_obj & (ibs.d_scene < near_distance)
+    comp = np.asarray(hand_component)[ibs.hand_index]
+    inner = near & (np.asarray(hand_side)[ibs.hand_index] > 0)
+    n_near = np.bincount(comp[near], minlength=K1)
+    n_inner = np.bincount(comp[inner], minlength=K1)
+    if scene_normals is None:
+        return n_near, n_inner, np.zeros(K1, dtype=bool)
+    cos = np.einsum("ij,ij->i", np.asarray(scene_normals)[ibs.scene_index], ibs.u_scene)
+    n_inside = np.bincount(comp[near & (cos > inside_cos)], minlength=K1)
+    return n_near, n_inner, n_inside > min_inside
