@@ -21,3 +21,26 @@ STOPPED = "stopped"  # (1,) bool: the stop rule fired and the lift test ran
 SUCCESS = "success"  # (1,) bool: the lift test passed
 Q1 = "q1"  # (1,) generalized Q1 of the closed grasp
 OBJECT_LOST = "object_lost"  # (1,) bool: the object blew up, sank through the table or left it
+SCENE_NORMALS = "scene_normals"  # (Ns, 3) unit outward normals of the scene points
+
+# the depth camera (emitted by GraspEnv when it is given a CameraConfig)
+DEPTH = "depth"  # (H, W) metres along the optical axis, 0 where nothing is hit
+SEGMENTATION = "segmentation"  # (H, W) int8: SEG_NONE, SEG_TABLE, SEG_OBJECT, SEG_HAND
+CAMERA_INTRINSICS = "camera_intrinsics"  # (3, 3) pinhole K
+CAMERA_POSE = "camera_pose"  # (4, 4) camera to world, OpenCV axes (+z optical axis, +y down)
+SEG_NONE, SEG_TABLE, SEG_OBJECT, SEG_HAND = 0, 1, 2, 3
+
+# written by the transforms (crossgrasp.transforms)
+S_KEY = "s_key"  # (6(K+1),) [r, p_0, p_1^0, p_1^1, ...]: hand rotation vector, then key points in the hand frame
+KEY_POINTS = "key_points"  # (2K+1, 3) key points in the hand frame (p_0 = 0)
+HAND_POINTS = "hand_points"  # (Nh, 3) posed hand surface points, world frame
+HAND_NORMALS = "hand_normals"  # (Nh, 3) their outward normals, world frame
+HAND_COMPONENT = "hand_component"  # (Nh,) int64: 0 = palm, k = finger k
+HAND_SIDE = "hand_side"  # (Nh,) a_g = rest-pose normal . d_up (> 0: the inner, palm side)
+PALM_FRAME = "palm_frame"  # (4, 4) the hand frame moved to the palm centre, in the world
+IBS = "ibs"  # (n, F) IBS points x features (crossgrasp.geometry.ibs.ibs_features)
+IBS_VALID = "ibs_valid"  # (1,) bool: False when no IBS exists (features are then zeros)
+IBS_NEAR_CONTACT = "ibs_near_contact"  # (K+1,) int64 IBS near-contact counts per component
+IBS_INNER_CONTACT = "ibs_inner_contact"  # (K+1,) int64 the same on the inner side
+IBS_COLLISION = "ibs_collision"  # (K+1,) bool per component
+CONTACT_MAP = "contact_map"  # (n, F) object or gripper contact map, the IBS feature layout

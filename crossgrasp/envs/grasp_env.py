@@ -38,6 +38,7 @@ from crossgrasp.geometry.q1 import generalized_q1
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
 from crossgrasp.objects import ObjectSet, load_object_set
+from crossgrasp.sim.camera import CameraConfig, render_depth
 from crossgrasp.sim.world import GraspWorld, SimConfig
 
 __all__ = ["EnvConfig", "GraspEnv"]
@@ -98,6 +99,9 @@ class GraspEnv(EnvBase):
         split: "train" (random object and pose each episode) or "test" (every object x its 24 fixed poses, in order).
         seed: seeds the episode sampling and the stop draws.
         config: episode and reward settings; sim: physics and lift-test settings.
+        camera: when given, every observation also carries a depth image of this fixed camera with its segmentation
+            (table / object / hand) and the camera's intrinsics and pose (keys in `crossgrasp.keys`), for the partial
+            observation transform `crossgrasp.transforms.DepthSceneTransform`. Rendering costs ~10-13 ms per step.
 
     Action (joint space, bounded per step): [base dp (3, world, m), base dr (3, rotation vector, world, rad),
     joint changes (C, rad), stop (1, in [-1, 1])]. Out-of-bound actions are clipped; NaN or infinite ones raise.
@@ -115,6 +119,7 @@ class GraspEnv(EnvBase):
         seed: int = 0,
         config: EnvConfig | None = None,
         sim: SimConfig | None = None,
+        camera: CameraConfig | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
@@ -126,6 +131,7 @@ class GraspEnv(EnvBase):
             raise ValueError(f"object set {self.objects.name!r} is empty")
         self.split, self.cfg = split, config or EnvConfig()
         self.world = GraspWorld(self.spec, sim)
+        self.camera = camera
         self.kin = HandKinematics(self.spec, num_surface_points=self.cfg.contact_points, dtype=torch.float64)
         self._palm_centre = self.kin.palm_centre.numpy()
         self._root_in_hand = self.kin.root_in_hand.numpy()
@@ -138,6 +144,7 @@ class GraspEnv(EnvBase):
         self._table = self._table_grid()
         self._scene_is_object = torch.zeros(self.cfg.object_points + len(self._table), dtype=torch.bool)
         self._scene_is_object[: self.cfg.object_points] = True  # the layout never changes: build it once
+        self._table_normals = np.tile([0.0, 0.0, 1.0], (len(self._table), 1))
         self._asset = None
         self._episode = 0
         self._step_count = 0
@@ -158,6 +165,7 @@ class GraspEnv(EnvBase):
                 keys.OBJECT_QUAT: Unbounded(shape=(4,), dtype=f32),
                 keys.SCENE_POINTS: Unbounded(shape=(ns, 3), dtype=f32),
                 keys.SCENE_IS_OBJECT: Binary(n=ns, shape=(ns,), dtype=torch.bool),
+                keys.SCENE_NORMALS: Unbounded(shape=(ns, 3), dtype=f32),
                 keys.NEAR_CONTACT: Unbounded(shape=(K1,), dtype=torch.int64),
                 keys.INNER_CONTACT: Unbounded(shape=(K1,), dtype=torch.int64),
                 keys.COLLISION: Binary(n=K1, shape=(K1,), dtype=torch.bool),
@@ -169,6 +177,12 @@ class GraspEnv(EnvBase):
                 keys.OBJECT_LOST: Binary(n=1, shape=(1,), dtype=torch.bool),
             }
         )
+        if self.camera is not None:
+            H, W = self.camera.height, self.camera.width
+            self.observation_spec[keys.DEPTH] = Unbounded(shape=(H, W), dtype=f32)
+            self.observation_spec[keys.SEGMENTATION] = Bounded(low=0, high=3, shape=(H, W), dtype=torch.int8)
+            self.observation_spec[keys.CAMERA_INTRINSICS] = Unbounded(shape=(3, 3), dtype=f32)
+            self.observation_spec[keys.CAMERA_POSE] = Unbounded(shape=(4, 4), dtype=f32)
         cfg = self.cfg
         high = torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0], dtype=f32)
         self.action_spec = Bounded(low=-high, high=high, shape=(C + 7,), dtype=f32)
@@ -201,11 +215,11 @@ class GraspEnv(EnvBase):
         noise = self.rng.uniform(-self.cfg.joint_noise, self.cfg.joint_noise, size=self.spec.dof)
         return name, -1, np.clip(q0 + noise, self.spec.lower, self.spec.upper)
 
-    def _object_scene_points(self) -> np.ndarray:
-        pts, _ = self._asset.surface_points()
+    def _object_scene_points(self) -> tuple[np.ndarray, np.ndarray]:
+        pts, normals = self._asset.surface_points()
         n = self.cfg.object_points
         idx = self.rng.permutation(len(pts))[:n] if len(pts) >= n else self.rng.integers(len(pts), size=n)
-        return pts[idx]
+        return pts[idx], normals[idx]
 
     # -- TorchRL API ----------------------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -225,7 +239,7 @@ class GraspEnv(EnvBase):
             T_hand = initial_pose(centre, radius, elev, azim, self._palm_centre)
         T_root = T_hand @ self._root_in_hand  # root link pose = hand frame pose x (root in the hand frame)
         self.world.reset_hand(T_root[:3, 3], matrix_to_quat(T_root[:3, :3]), q0)
-        self._obj_points_local = self._object_scene_points()
+        self._obj_points_local, self._obj_normals_local = self._object_scene_points()
         self._step_count = 0
         self._object_name = name
         obs = self._observe()
@@ -298,17 +312,24 @@ class GraspEnv(EnvBase):
                 collision = inside > self.cfg.min_contacts
         obj_world = self._obj_points_local @ R_obj.T + obj_pos
         scene = np.concatenate([obj_world, self._table])
-        return {
+        scene_normals = np.concatenate([self._obj_normals_local @ R_obj.T, self._table_normals])
+        out = {
             "qpos": hand.joint_positions(),
             "base_pos": base_pos,
             "base_quat": base_quat,
             "object_pos": obj_pos,
             "object_quat": obj_quat,
             "scene": scene,
+            "scene_normals": scene_normals,
             "near": near,
             "inner": inner,
             "collision": collision,
         }
+        if self.camera is not None:
+            w = self.world
+            labels = {w.table: keys.SEG_TABLE, w.object: keys.SEG_OBJECT, w.hand.body: keys.SEG_HAND}
+            out["frame"] = render_depth(w.client, self.camera, labels)
+        return out
 
     @property
     def _asset_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -341,6 +362,7 @@ class GraspEnv(EnvBase):
             keys.OBJECT_QUAT: torch.as_tensor(obs["object_quat"], dtype=f32),
             keys.SCENE_POINTS: torch.as_tensor(obs["scene"], dtype=f32),
             keys.SCENE_IS_OBJECT: self._scene_is_object.clone(),
+            keys.SCENE_NORMALS: torch.as_tensor(obs["scene_normals"], dtype=f32),
             keys.NEAR_CONTACT: torch.as_tensor(obs["near"], dtype=torch.int64),
             keys.INNER_CONTACT: torch.as_tensor(obs["inner"], dtype=torch.int64),
             keys.COLLISION: torch.as_tensor(obs["collision"], dtype=torch.bool),
@@ -356,6 +378,13 @@ class GraspEnv(EnvBase):
         }
         if reward is not None:
             out["reward"] = torch.tensor([reward], dtype=f32)
+        frame = obs.get("frame")
+        if frame is not None:
+            depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0)  # 0 = no return, as depth sensors report
+            out[keys.DEPTH] = torch.as_tensor(depth, dtype=f32)
+            out[keys.SEGMENTATION] = torch.as_tensor(frame.segmentation, dtype=torch.int8)
+            out[keys.CAMERA_INTRINSICS] = torch.as_tensor(frame.intrinsics, dtype=f32)
+            out[keys.CAMERA_POSE] = torch.as_tensor(frame.camera_to_world, dtype=f32)
         return TensorDict(out, batch_size=torch.Size([]), device=self.device)
 
     # -- lifecycle -------------------------------------------------------------------------------------------------

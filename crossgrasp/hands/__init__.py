@@ -8,6 +8,7 @@ Example:
 
 from __future__ import annotations
 
+from crossgrasp.hands.jacobian import JacobianAdapter, KeyPointJacobian
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.registry import CONFIG_DIR, list_hands, load_hand, resolve_hand_path
 from crossgrasp.hands.spec import FingerSpec, HandSpec, HandSpecError, JointSpec, PalmSpec
@@ -19,7 +20,9 @@ __all__ = [
     "HandKinematics",
     "HandSpec",
     "HandSpecError",
+    "JacobianAdapter",
     "JointSpec",
+    "KeyPointJacobian",
     "PalmSpec",
     "UrdfError",
     "list_hands",
