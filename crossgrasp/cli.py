@@ -4,6 +4,7 @@ crossgrasp hands list                      one hand name a line
 crossgrasp hands show NAME [--out PNG]     DOF, fingers, key points, and a picture of the rest pose
 crossgrasp hands check PATH.yaml           validate a user's hand (exit 0 valid, 2 with the errors)
 crossgrasp hands gallery [--out PNG]       all shipped hands in one picture
+crossgrasp ibs show [--hand H] [--object NAME] [--out PNG]   a hand, an object and their IBS coloured by component
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
 """
 
@@ -50,6 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     echeck.add_argument("--episodes", type=int, default=3)
     echeck.add_argument("--max-steps", type=int, default=50, help="steps per episode (truncation)")
     echeck.add_argument("--seed", type=int, default=0)
+
+    ibs = verbs.add_parser("ibs", help="the interaction bisector surface")
+    iv = ibs.add_subparsers(dest="action", required=True)
+    ishow = iv.add_parser("show", help="picture of a hand, an object and their IBS coloured by component (PNG)")
+    ishow.add_argument("--hand", default="shadow", help="a hand name or YAML path")
+    ishow.add_argument("--objects", default="ycb", help="an object set name")
+    ishow.add_argument("--object", default="005_tomato_soup_can", help="an object of that set")
+    ishow.add_argument("--distance", type=float, default=0.08, help="palm centre to object centre (m)")
+    ishow.add_argument("--elevation", type=float, default=40.0, help="degrees")
+    ishow.add_argument("--azimuth", type=float, default=20.0, help="degrees")
+    ishow.add_argument("--out", type=Path, default=Path("runs/ibs/ibs.png"))
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -188,6 +200,19 @@ def _env_check(args) -> int:
     return 0
 
 
+def _ibs_show(hand: str, objects: str, name: str, distance: float, elevation: float, azimuth: float, out: Path):
+    from crossgrasp.envs.static_scene import make_static_scene
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.viz.ibs import render_ibs
+
+    objs = load_object_set(objects)
+    if name not in objs.names:
+        print(f"error: no object {name!r} in set {objects!r}; some valid names: {', '.join(objs.names[:8])}, ...")
+        return 2
+    scene = make_static_scene(hand, objs.get(name), distance=distance, elevation_deg=elevation, azimuth_deg=azimuth)
+    return render_ibs(scene, out)
+
+
 def _demo(out: Path) -> int:
     from crossgrasp.hands import HandKinematics, list_hands, load_hand
 
@@ -200,6 +225,7 @@ def _demo(out: Path) -> int:
         print(f"{name:<12}{spec.num_fingers:>3}{spec.dof:>5}{spec.key_dim:>7}{len(kin.link_names):>7}{rest:>14.2e}")
     path = _gallery(out / "hand_gallery.png")
     print(f"gallery: {path}")
+    print(f"IBS picture: {_ibs_show('shadow', 'ycb', '005_tomato_soup_can', 0.08, 40.0, 20.0, out / 'ibs.png')}")
     _demo_grasps()
     return 0
 
@@ -253,6 +279,12 @@ def main(argv: list[str] | None = None) -> int:
             return 0
     if args.verb == "env" and args.action == "check":
         return _env_check(args)
+    if args.verb == "ibs" and args.action == "show":
+        res = _ibs_show(args.hand, args.objects, args.object, args.distance, args.elevation, args.azimuth, args.out)
+        if isinstance(res, int):
+            return res
+        print(res)
+        return 0
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

@@ -45,3 +45,20 @@ def test_hands_generate_writes_a_hand_that_checks(tmp_path, capsys):
     assert (tmp_path / "my_hand.urdf").is_file() and (tmp_path / "my_hand.yaml").is_file()
     out = capsys.readouterr().out
     assert "OK: my_hand: 5 fingers, 16 actuated joints" in out
+
+
+def test_ibs_show_writes_a_picture(tmp_path, capsys):
+    out = tmp_path / "ibs.png"
+    assert main(["ibs", "show", "--hand", "allegro", "--objects", "smoke", "--object", "box_40x60x80mm", "--out", str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    with Image.open(out) as im:
+        assert im.size[0] > 600 and im.size[1] > 300
+        # the IBS is drawn in the component colours: some pixels are the thumb's red (#e41a1c)
+        px = im.convert("RGB").getdata()
+        assert sum(1 for r, g, b in px if r > 180 and g < 80 and b < 80) > 20
+
+
+def test_ibs_show_unknown_object_names_valid_ones(tmp_path, capsys):
+    assert main(["ibs", "show", "--objects", "smoke", "--object", "nope", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().out
+    assert "no object 'nope'" in err and "box_40x60x80mm" in err

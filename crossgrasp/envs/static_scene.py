@@ -7,7 +7,7 @@ over the origin, as `GraspWorld.set_object` leaves it (before settling).
 
 Example:
     >>> from crossgrasp.objects import load_object_set
-    >>> scene = make_static_scene("allegro", load_object_set("smoke").get("box"), distance=0.10, seed=0)
+    >>> scene = make_static_scene("allegro", load_object_set("smoke").get("box_40x60x80mm"), distance=0.10, seed=0)
     >>> scene.hand_points.shape[1], scene.scene_points.shape[1]
     (3, 3)
 """

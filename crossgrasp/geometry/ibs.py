@@ -291,8 +291,10 @@ def _narrow_band(centre: np.ndarray, hand: _Cloud, scene: _Cloud, cfg: IBSConfig
         inside = np.all(np.abs(child) <= top, axis=1)
         child, ok = child[inside], ok[inside]
         key = ((child[:, 0] + top) * width + child[:, 1] + top) * width + child[:, 2] + top
-        _, first, n_ok = np.unique(key[ok], return_index=True, return_counts=True)
-        cells = child[ok][first]
+        n_ok = np.bincount(key[ok], minlength=width**3)  # per cell: how many parents allow it
+        cell_keys = np.flatnonzero(n_ok)
+        cells = np.stack([cell_keys // (width * width), cell_keys // width % width, cell_keys % width], 1) - top
+        n_ok = n_ok[cell_keys]
         parents = 1 << ((cells % (2 * S)) != 0).sum(1)  # lattice points of stride 2S whose cube holds the cell
         idx = cells[n_ok == parents]  # every parent was kept and none rules the cell out
 
