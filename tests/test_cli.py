@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from conftest import SHIPPED, TOY_YAML
 from PIL import Image
 
@@ -49,13 +50,18 @@ def test_hands_generate_writes_a_hand_that_checks(tmp_path, capsys):
 
 def test_ibs_show_writes_a_picture(tmp_path, capsys):
     out = tmp_path / "ibs.png"
-    assert main(["ibs", "show", "--hand", "allegro", "--objects", "smoke", "--object", "box_40x60x80mm", "--out", str(out)]) == 0
+    assert (
+        main(
+            ["ibs", "show", "--hand", "allegro", "--objects", "smoke", "--object", "box_40x60x80mm", "--out", str(out)]
+        )
+        == 0
+    )
     assert str(out) in capsys.readouterr().out
     with Image.open(out) as im:
         assert im.size[0] > 600 and im.size[1] > 300
         # the IBS is drawn in the component colours: some pixels are the thumb's red (#e41a1c)
-        px = im.convert("RGB").getdata()
-        assert sum(1 for r, g, b in px if r > 180 and g < 80 and b < 80) > 20
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
+        assert ((px[:, 0] > 180) & (px[:, 1] < 80) & (px[:, 2] < 80)).sum() > 20
 
 
 def test_ibs_show_unknown_object_names_valid_ones(tmp_path, capsys):
