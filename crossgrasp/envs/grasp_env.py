@@ -34,6 +34,7 @@ from torchrl.envs import EnvBase
 
 from crossgrasp import keys
 from crossgrasp.envs.poses import initial_pose, test_poses
+from crossgrasp.envs.specs import done_spec
 from crossgrasp.geometry.q1 import generalized_q1
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
@@ -187,11 +188,7 @@ class GraspEnv(EnvBase):
         high = torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0], dtype=f32)
         self.action_spec = Bounded(low=-high, high=high, shape=(C + 7,), dtype=f32)
         self.reward_spec = Unbounded(shape=(1,), dtype=f32)
-        self.full_done_spec = Composite(
-            done=Binary(n=1, shape=(1,), dtype=torch.bool),
-            terminated=Binary(n=1, shape=(1,), dtype=torch.bool),
-            truncated=Binary(n=1, shape=(1,), dtype=torch.bool),
-        )
+        self.full_done_spec = done_spec()
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = 0 if seed is None else int(seed)

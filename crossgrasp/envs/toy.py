@@ -21,6 +21,7 @@ from torchrl.envs import EnvBase
 
 from crossgrasp import keys
 from crossgrasp.envs.poses import initial_pose
+from crossgrasp.envs.specs import done_spec
 from crossgrasp.envs.static_scene import table_grid
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, rotvec_to_quat
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
@@ -91,11 +92,7 @@ class ToyGraspEnv(EnvBase):
         high = torch.tensor([0.0025] * 3 + [0.025] * 3 + [0.025] * C + [1.0], dtype=f32)
         self.action_spec = Bounded(low=-high, high=high, shape=(C + 7,), dtype=f32)
         self.reward_spec = Unbounded(shape=(1,), dtype=f32)
-        self.full_done_spec = Composite(
-            done=Binary(n=1, shape=(1,), dtype=torch.bool),
-            terminated=Binary(n=1, shape=(1,), dtype=torch.bool),
-            truncated=Binary(n=1, shape=(1,), dtype=torch.bool),
-        )
+        self.full_done_spec = done_spec()
         self._set_seed(seed)
 
     def _set_seed(self, seed: int | None) -> None:
