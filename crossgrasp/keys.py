@@ -39,6 +39,7 @@ HAND_COMPONENT = "hand_component"  # (Nh,) int64: 0 = palm, k = finger k
 HAND_SIDE = "hand_side"  # (Nh,) a_g = rest-pose normal . d_up (> 0: the inner, palm side)
 PALM_FRAME = "palm_frame"  # (4, 4) the hand frame moved to the palm centre, in the world
 IBS = "ibs"  # (n, F) IBS points x features (crossgrasp.geometry.ibs.ibs_features)
+IBS_POINTS = "ibs_points"  # (n, 3) the IBS points, world frame (IBSTransform(points=True))
 IBS_VALID = "ibs_valid"  # (1,) bool: False when no IBS exists (features are then zeros)
 IBS_NEAR_CONTACT = "ibs_near_contact"  # (K+1,) int64 IBS near-contact counts per component
 IBS_INNER_CONTACT = "ibs_inner_contact"  # (K+1,) int64 the same on the inner side

@@ -326,3 +326,12 @@ def test_depth_camera_chain_on_grasp_env():
     rb.extend(torch.stack([base.reset() for _ in range(2)]))
     assert rb.sample()[keys.SCENE_POINTS].shape == (2, 512, 3)
     env.close()
+
+
+def test_ibs_points_option_matches_the_palm_frame_features():
+    raw = _kp()(_raw_batch(1))
+    out = IBSTransform(load_hand(HAND), SMALL_IBS, points=True)(raw)
+    palm = out[keys.PALM_FRAME][0].double()
+    pts = out[keys.IBS_POINTS][0].double()
+    local = (pts - palm[:3, 3]) @ palm[:3, :3]
+    torch.testing.assert_close(local, out[keys.IBS][0, :, :3].double(), atol=1e-5, rtol=0)

@@ -112,7 +112,7 @@ class IBSTransform(_PointFeatureTransform):
         self.config = config or IBSConfig()
         out = [keys.IBS, keys.IBS_VALID, keys.IBS_NEAR_CONTACT, keys.IBS_INNER_CONTACT, keys.IBS_COLLISION]
         if points:
-            out.append("ibs_points")
+            out.append(keys.IBS_POINTS)
         super().__init__(_components(hand), self.config.num_points, unit_vectors, out)
         self.near_distance, self.min_inside, self.seed = near_distance, min_inside, seed
         self._samplers: list[IBSSampler] = []
@@ -144,7 +144,7 @@ class IBSTransform(_PointFeatureTransform):
                 scene_normals=sn, near_distance=self.near_distance, min_inside=self.min_inside,
             )  # fmt: skip
             pts[b] = ibs.points
-        values = [feats, valid, near, inner, coll] + ([pts] if "ibs_points" in self.out_keys else [])
+        values = [feats, valid, near, inner, coll] + ([pts] if keys.IBS_POINTS in self.out_keys else [])
         for key, value in zip(self.out_keys, values, strict=True):
             next_tensordict.set(key, unflat(torch.from_numpy(value), batch))
         return next_tensordict
@@ -160,8 +160,8 @@ class IBSTransform(_PointFeatureTransform):
             keys.IBS_INNER_CONTACT: Unbounded(shape=(K1,), dtype=torch.int64),
             keys.IBS_COLLISION: Binary(n=K1, shape=(K1,), dtype=torch.bool),
         }
-        if "ibs_points" in self.out_keys:
-            specs["ibs_points"] = Unbounded(shape=(n, 3), dtype=torch.float32)
+        if keys.IBS_POINTS in self.out_keys:
+            specs[keys.IBS_POINTS] = Unbounded(shape=(n, 3), dtype=torch.float32)
         return set_specs(observation_spec, specs)
 
     def __repr__(self) -> str:
