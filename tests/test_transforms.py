@@ -335,3 +335,12 @@ def test_ibs_points_option_matches_the_palm_frame_features():
     pts = out[keys.IBS_POINTS][0].double()
     local = (pts - palm[:3, 3]) @ palm[:3, :3]
     torch.testing.assert_close(local, out[keys.IBS][0, :, :3].double(), atol=1e-5, rtol=0)
+
+
+def test_drop_intermediates_keeps_what_the_policy_reads():
+    env = TransformedEnv(_toy(), grasp_transforms(HAND, ibs=SMALL_IBS, num_surface_points=NS, drop_intermediates=True))
+    check_env_specs(env)
+    td = env.rollout(2)
+    for key in (keys.HAND_POINTS, keys.SCENE_POINTS, keys.SCENE_NORMALS):
+        assert key not in td and ("next", key) not in td.keys(True)
+    assert td["next", keys.IBS].shape == (2, 256, ibs_feature_dim(5)) and keys.QPOS in td

@@ -118,7 +118,7 @@ class ToyGraspEnv(EnvBase):
         return TensorDict({**self._obs(), "done": false, "terminated": false.clone(), "truncated": false.clone()}, [])
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        a = tensordict.get("action").double().numpy()
+        a = tensordict.get("action").detach().double().cpu().numpy()
         if not np.all(np.isfinite(a)):
             raise ValueError("ToyGraspEnv: the action has non-finite entries")
         a = np.clip(a, -self.action_spec.space.high.double().numpy(), self.action_spec.space.high.double().numpy())

@@ -7,8 +7,10 @@
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDictBase
 from torch import nn
-from torchrl.envs import Compose, ExcludeTransform
+from torchrl.data import Composite
+from torchrl.envs import Compose, Transform
 
 from crossgrasp import keys
 from crossgrasp.geometry.ibs import IBSConfig
@@ -19,7 +21,7 @@ from crossgrasp.transforms.depth import DepthSceneTransform
 from crossgrasp.transforms.ibs import ContactMapTransform, IBSTransform
 from crossgrasp.transforms.keypoints import KeyPointTransform
 
-__all__ = ["REPRESENTATIONS", "grasp_transforms"]
+__all__ = ["INTERMEDIATES", "REPRESENTATIONS", "DropKeys", "grasp_transforms"]
 
 REPRESENTATIONS = ("ibs", "object_contact", "gripper_contact")
 
@@ -29,6 +31,30 @@ INTERMEDIATES = (
     keys.SCENE_POINTS, keys.SCENE_NORMALS, keys.SCENE_IS_OBJECT,
     keys.DEPTH, keys.SEGMENTATION, keys.CAMERA_INTRINSICS, keys.CAMERA_POSE,
 )  # fmt: skip
+
+
+class DropKeys(Transform):
+    """Remove keys from the data and the observation spec where they are present (TorchRL's `ExcludeTransform`
+    requires every key to exist, but which intermediates an env emits depends on the env and the options)."""
+
+    def __init__(self, *drop: str) -> None:
+        super().__init__(in_keys=[], out_keys=[])
+        self.drop = list(drop)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        present = [k for k in self.drop if k in next_tensordict]
+        return next_tensordict.exclude(*present) if present else next_tensordict
+
+    forward = _call
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        for k in self.drop:
+            if k in observation_spec:
+                del observation_spec[k]
+        return observation_spec
 
 
 def grasp_transforms(
@@ -75,5 +101,5 @@ def grasp_transforms(
         )
     parts.append(AdapterTransform(kin, adapter))
     if drop_intermediates:
-        parts.append(ExcludeTransform(*INTERMEDIATES))
+        parts.append(DropKeys(*INTERMEDIATES))
     return Compose(*parts)

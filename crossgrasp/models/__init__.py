@@ -1,0 +1,56 @@
+"""Policy and critic networks (paper section 3) and their TorchRL factories.
+
+- `pointnet`: the IBS PointNets (local per hand component + global), K-independent.
+- `policy`: `CrossHandPolicy`, the transformer policy over key point and IBS tokens.
+- `critic`: `CrossHandCritic`, Q(s, a) on the same kind of encoder.
+- `variants`: the ablations "concat" (UNI+IBS) and "single" (joint-space, one hand).
+- `factory`: `ModelConfig`, `make_actor` (`ProbabilisticActor` + `TanhNormal`), `make_critic` (`ValueOperator`).
+
+Example:
+    >>> from crossgrasp.models import ModelConfig, make_actor
+    >>> shadow = make_actor("shadow", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+    >>> allegro = make_actor("allegro", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+    >>> allegro.load_state_dict(shadow.state_dict())  # one set of weights for both hands
+    <All keys matched successfully>
+"""
+
+from __future__ import annotations
+
+from crossgrasp.models.critic import CrossHandCritic
+from crossgrasp.models.factory import (
+    VARIANTS,
+    ModelConfig,
+    joint_bounds,
+    make_actor,
+    make_critic,
+    make_critic_network,
+    make_policy_network,
+    policy_bounds,
+    target_entropy,
+)
+from crossgrasp.models.pointnet import IBSEncoder, PointMLP, split_ibs
+from crossgrasp.models.policy import CrossHandPolicy, TokenEmbedder, TransformerEncoder
+from crossgrasp.models.variants import ConcatCritic, ConcatPolicy, SingleCritic, SinglePolicy
+
+__all__ = [
+    "VARIANTS",
+    "ConcatCritic",
+    "ConcatPolicy",
+    "CrossHandCritic",
+    "CrossHandPolicy",
+    "IBSEncoder",
+    "ModelConfig",
+    "PointMLP",
+    "SingleCritic",
+    "SinglePolicy",
+    "TokenEmbedder",
+    "TransformerEncoder",
+    "joint_bounds",
+    "make_actor",
+    "make_critic",
+    "make_critic_network",
+    "make_policy_network",
+    "policy_bounds",
+    "split_ibs",
+    "target_entropy",
+]

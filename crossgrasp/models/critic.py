@@ -1,0 +1,82 @@
+"""The cross-hand critic Q(s, a): the policy's token encoder (its own weights) with the action folded in.
+
+Each finger's 6 action numbers join that finger's key point input (9 + 6 -> its token); dp, dr and stop (7) become an
+extra action token. Actions are divided by their bounds (`ModelConfig.max_keypoint`, `max_translation`,
+`max_rotation`; the stop value is already in [-1, 1]) so the network sees O(1) inputs. After the transformer, a
+per-token MLP, a max- and a mean-pool over the tokens and an MLP give the scalar Q. No parameter shape depends on K.
+SACLoss makes the twin critics (`num_qvalue_nets=2`) from one such module.
+
+Example:
+    >>> import torch
+    >>> from crossgrasp.models.factory import ModelConfig
+    >>> q = CrossHandCritic(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+    >>> q(torch.zeros(4, 36), torch.zeros(4, 64, 13), torch.zeros(4, 37)).shape
+    torch.Size([4, 1])
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+from torch import nn
+
+from crossgrasp.models.pointnet import infer_num_fingers
+from crossgrasp.models.policy import TokenEmbedder, TransformerEncoder, _default_config, flatten_batch, mlp
+
+if TYPE_CHECKING:
+    from crossgrasp.models.factory import ModelConfig
+
+__all__ = ["CrossHandCritic", "check_action", "normalise_action"]
+
+
+def check_action(action: torch.Tensor, expected: int, what: str) -> None:
+    """Raise a ValueError unless action is (..., expected)."""
+    if action.shape[-1] != expected:
+        raise ValueError(f"action must be (..., {expected}) ({what}), got shape {tuple(action.shape)}")
+
+
+def normalise_action(action: torch.Tensor, num_fingers: int, config: ModelConfig) -> torch.Tensor:
+    """(B, 6K + 7) policy actions divided by their bounds (all entries then lie in [-1, 1])."""
+    K, c = num_fingers, config
+    return torch.cat(
+        [action[:, : 6 * K] / c.max_keypoint, action[:, 6 * K : 6 * K + 3] / c.max_translation,
+         action[:, 6 * K + 3 : 6 * K + 6] / c.max_rotation, action[:, 6 * K + 6 :]],
+        dim=-1,
+    )  # fmt: skip
+
+
+class CrossHandCritic(nn.Module):
+    """Q(s_key, ibs, action) -> (..., 1) for any hand with 1 <= K <= `config.max_fingers`.
+
+    Args:
+        config: sizes (`ModelConfig`), the same fields as the policy's.
+
+    Inputs: s_key (..., 6(K+1)), ibs (..., n, F), action (..., 6K + 7) in the policy's order and units.
+
+    Example:
+        >>> from crossgrasp.models.factory import ModelConfig
+        >>> q = CrossHandCritic(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64, num_layers=1))
+        >>> q(torch.zeros(30), torch.zeros(64, 12), torch.zeros(31)).shape
+        torch.Size([1])
+    """
+
+    def __init__(self, config: ModelConfig | None = None) -> None:
+        super().__init__()
+        cfg = self.config = _default_config(config)
+        d, h = cfg.d_model, cfg.head_hidden
+        self.embed = TokenEmbedder(cfg, finger_extra=6, action_dim=7)
+        self.encoder = TransformerEncoder(d, num_layers=cfg.num_layers, num_heads=cfg.num_heads, ff_dim=cfg.ff_dim)
+        self.token_mlp = nn.Sequential(nn.Linear(d, h), nn.ReLU())
+        self.head = mlp(2 * h, (h,), 1)
+
+    def forward(self, s_key: torch.Tensor, ibs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        K = infer_num_fingers(s_key, self.config.max_fingers)
+        check_action(action, 6 * K + 7, f"6K + 7 for K = {K}: finger displacements, dp, dr, stop")
+        batch, s_key, ibs = flatten_batch(s_key, ibs)
+        a = normalise_action(action.reshape(-1, action.shape[-1]), K, self.config)
+        B = s_key.shape[0]
+        tokens, _ = self.embed(s_key, ibs, finger_extra=a[:, : 6 * K].reshape(B, K, 6), action=a[:, 6 * K :])
+        h = self.token_mlp(self.encoder(tokens))
+        q = self.head(torch.cat([h.amax(dim=1), h.mean(dim=1)], dim=-1))
+        return q.reshape(*batch, 1)

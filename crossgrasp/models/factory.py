@@ -1,0 +1,251 @@
+"""`ModelConfig` and the TorchRL factories: `make_actor` (a `ProbabilisticActor` with a `TanhNormal`) and
+`make_critic` (a `ValueOperator`), for every policy variant.
+
+The networks of the "transformer" and "concat" variants have no parameter whose shape depends on the number of
+fingers K: the same weights drive a 4-finger Allegro and a 5-finger Shadow hand; only the action bounds of the
+`TanhNormal` (6K + 7 of them, not part of the state dict) follow the hand. The "single" variant is a joint-space policy
+for one hand.
+
+Entropy: `SACLoss(target_entropy="auto")` takes -dim(action) whatever the bounds. These actions are millimetres and
+hundredths of a radian: no distribution on [-high, high] has an entropy above sum(log 2 high) (about -4.6 per key point
+coordinate), so the "auto" target is out of reach and the temperature alpha would grow without end. Pass
+`target_entropy(hand, config)`: the predecessor's target on its [-1, 1] actions, moved into these units,
+-dim + sum(log high).
+
+SACLoss on a CPU: its default vmap over the twin critics is slower than a loop with these networks (see
+`benchmarks/bench_models.py`): pass `deactivate_vmap=True`.
+
+Example:
+    >>> from tensordict import TensorDict
+    >>> cfg = ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64)
+    >>> actor, critic = make_actor("allegro", cfg), make_critic("allegro", cfg)
+    >>> td = TensorDict({"s_key": torch.zeros(2, 30), "ibs": torch.zeros(2, 64, 12)}, [2])
+    >>> actor(td)["action"].shape
+    torch.Size([2, 31])
+    >>> critic(td)["state_action_value"].shape
+    torch.Size([2, 1])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+
+from crossgrasp import keys
+from crossgrasp.hands import HandSpec, load_hand
+
+__all__ = [
+    "VARIANTS",
+    "ModelConfig",
+    "joint_bounds",
+    "make_actor",
+    "make_critic",
+    "make_critic_network",
+    "make_policy_network",
+    "policy_bounds",
+    "target_entropy",
+]
+
+VARIANTS = ("transformer", "concat", "single")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Every size of the policy and critic networks.
+
+    The defaults are the CPU sizes chosen with `benchmarks/bench_models.py` (results in
+    `benchmarks/results/models.json`): the policy's forward at batch 1, n = 4096, one thread stays under 3 ms, and a
+    SAC update at batch 32, n = 512 costs ~0.15 s on one core. The paper's widths ("paper-like" there) cost ~10x more.
+
+    Attributes:
+        variant: "transformer" (the paper's), "concat" (UNI+IBS: token embeddings concatenated, an MLP instead of the
+            transformer) or "single" (a joint-space policy for one hand: qpos + a global PointNet).
+        d_model: token width.
+        num_layers: transformer encoder layers N.
+        num_heads: attention heads (must divide d_model).
+        ff_dim: the transformer's feed-forward width.
+        point_widths: the shared per-point MLP of the local PointNets (one ReLU layer per width).
+        global_widths: a separate per-point MLP for the global PointNet; None shares `point_widths` (then the global
+            token pools the shared features over all points).
+        key_hidden: hidden width of the per-finger key point MLP (9-D in: 2 key points + r).
+        head_hidden: hidden width of the output heads (per-finger head, the two max-pooling branches, the critic's).
+        concat_hidden: hidden widths of the "concat" variant's MLP.
+        single_hidden: hidden widths of the "single" variant's MLP.
+        max_fingers: the largest K the embeddings cover (the "concat" variant pads to it).
+        unit_vectors: the IBS carries the 6 unit-vector columns (F = K + 14 instead of K + 8).
+        length_scale: lengths in the inputs (m) are divided by it.
+        rotation_scale: rotation vectors (rad) are divided by it.
+        init_scale: the policy's pre-tanh standard deviation for a zero network output.
+        min_scale: the smallest pre-tanh standard deviation.
+        max_keypoint: the bound on each key point displacement coordinate (m) (AdapterTransform's).
+        max_translation: the bound on each dp coordinate (m).
+        max_rotation: the bound on each dr coordinate (rad).
+        max_joint: the bound on each joint change of the "single" variant (rad) (GraspEnv's).
+    """
+
+    variant: str = "transformer"
+    d_model: int = 64
+    num_layers: int = 2
+    num_heads: int = 4
+    ff_dim: int = 128
+    point_widths: tuple[int, ...] = (32, 64)
+    global_widths: tuple[int, ...] | None = None
+    key_hidden: int = 64
+    head_hidden: int = 64
+    concat_hidden: tuple[int, ...] = (512, 256)
+    single_hidden: tuple[int, ...] = (256, 256)
+    max_fingers: int = 5
+    unit_vectors: bool = False
+    length_scale: float = 0.1
+    rotation_scale: float = 1.0
+    init_scale: float = 1.0
+    min_scale: float = 1e-4
+    max_keypoint: float = 0.005
+    max_translation: float = 0.0025
+    max_rotation: float = 0.025
+    max_joint: float = 0.025
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"ModelConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
+        for name in ("d_model", "num_heads", "ff_dim", "key_hidden", "head_hidden", "max_fingers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ModelConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.num_layers < 0:
+            raise ValueError(f"ModelConfig.num_layers must be >= 0, got {self.num_layers}")
+        if self.d_model % self.num_heads:
+            raise ValueError(f"ModelConfig.num_heads ({self.num_heads}) must divide d_model ({self.d_model})")
+        if not self.point_widths:
+            raise ValueError("ModelConfig.point_widths needs at least one width")
+        for name in ("length_scale", "rotation_scale", "init_scale", "min_scale", "max_keypoint", "max_translation",
+                     "max_rotation", "max_joint"):  # fmt: skip
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ModelConfig.{name} must be > 0, got {getattr(self, name)}")
+        # tuples even when built from YAML lists
+        object.__setattr__(self, "point_widths", tuple(self.point_widths))
+        if self.global_widths is not None:
+            object.__setattr__(self, "global_widths", tuple(self.global_widths))
+        object.__setattr__(self, "concat_hidden", tuple(self.concat_hidden))
+        object.__setattr__(self, "single_hidden", tuple(self.single_hidden))
+
+
+def _spec(hand: str | HandSpec) -> HandSpec:
+    return hand if isinstance(hand, HandSpec) else load_hand(hand)
+
+
+def policy_bounds(hand: str | HandSpec, config: ModelConfig | None = None) -> torch.Tensor:
+    """(6K + 7,) the gripper-agnostic action's upper bounds (as `AdapterTransform(hand).high`; the lower = -high)."""
+    cfg, K = config or ModelConfig(), _spec(hand).num_fingers
+    return torch.tensor([cfg.max_keypoint] * 6 * K + [cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [1.0])
+
+
+def joint_bounds(hand: str | HandSpec, config: ModelConfig | None = None) -> torch.Tensor:
+    """(C + 7,) the joint-space action's upper bounds [dp, dr, dq, stop] (as GraspEnv's action spec)."""
+    cfg, C = config or ModelConfig(), _spec(hand).dof
+    return torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0])
+
+
+def _bounds(spec: HandSpec, cfg: ModelConfig) -> torch.Tensor:
+    return joint_bounds(spec, cfg) if cfg.variant == "single" else policy_bounds(spec, cfg)
+
+
+def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None) -> float:
+    """SAC's target entropy in the units of the bounded action: -dim + sum(log high) (see the module docstring)."""
+    cfg = config or ModelConfig()
+    high = _bounds(_spec(hand), cfg)
+    return float(-len(high) + torch.log(high).sum())
+
+
+def make_policy_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
+    """The bare policy network of `config.variant`: (s_key, ibs) (or (qpos, s_key, ibs)) -> (loc, scale)."""
+    from crossgrasp.models.policy import CrossHandPolicy
+    from crossgrasp.models.variants import ConcatPolicy, SinglePolicy
+
+    cfg, spec = config or ModelConfig(), _spec(hand)
+    _check_fingers(spec, cfg)
+    if cfg.variant == "transformer":
+        return CrossHandPolicy(cfg)
+    if cfg.variant == "concat":
+        return ConcatPolicy(cfg)
+    return SinglePolicy(spec.dof, cfg)
+
+
+def make_critic_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
+    """The bare critic network of `config.variant`: (..., action) -> (B, 1)."""
+    from crossgrasp.models.critic import CrossHandCritic
+    from crossgrasp.models.variants import ConcatCritic, SingleCritic
+
+    cfg, spec = config or ModelConfig(), _spec(hand)
+    _check_fingers(spec, cfg)
+    if cfg.variant == "transformer":
+        return CrossHandCritic(cfg)
+    if cfg.variant == "concat":
+        return ConcatCritic(cfg)
+    return SingleCritic(spec.dof, cfg)
+
+
+def _check_fingers(spec: HandSpec, cfg: ModelConfig) -> None:
+    if spec.num_fingers > cfg.max_fingers:
+        raise ValueError(
+            f"hand {spec.name!r} has K = {spec.num_fingers} fingers; ModelConfig.max_fingers is {cfg.max_fingers}"
+        )
+
+
+def _obs_keys(cfg: ModelConfig) -> list[str]:
+    return [keys.QPOS, keys.S_KEY, keys.IBS] if cfg.variant == "single" else [keys.S_KEY, keys.IBS]
+
+
+def make_actor(
+    hand: str | HandSpec, config: ModelConfig | None = None, *, device: torch.device | str | None = None
+) -> ProbabilisticActor:
+    """The SAC actor of one hand: a `ProbabilisticActor` over a `TanhNormal` inside the hand's action bounds.
+
+    Args:
+        hand: the hand (name or spec): sets the action bounds (and C for the "single" variant).
+        config: the network sizes and variant.
+        device: where the network and the distribution's bounds live (the bounds sit in the distribution's keyword
+            arguments, which `.to(device)` does not move: build the actor on its device).
+
+    Returns:
+        A `ProbabilisticActor` reading `s_key`, `ibs` (plus `qpos` for "single"), writing `loc`, `scale`, `action`
+        and its log-probability `action_log_prob`; `actor.spec["action"]` is the bounded action spec. Its state dict
+        has no hand-dependent shapes (but for "single"): to run a policy on another hand, load its state dict into
+        that hand's actor.
+
+    Example:
+        >>> actor = make_actor("shadow", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+        >>> actor.spec["action"].shape  # the spec is wrapped in a Composite
+        torch.Size([37])
+    """
+    cfg, spec = config or ModelConfig(), _spec(hand)
+    high = _bounds(spec, cfg).to(device)
+    net = make_policy_network(spec, cfg).to(device)
+    module = TensorDictModule(net, in_keys=_obs_keys(cfg), out_keys=["loc", "scale"])
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=Bounded(low=-high, high=high, shape=high.shape, dtype=torch.float32, device=device),
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -high, "high": high},
+        return_log_prob=True,
+    )
+
+
+def make_critic(
+    hand: str | HandSpec, config: ModelConfig | None = None, *, device: torch.device | str | None = None
+) -> ValueOperator:
+    """Q(s, a) of one hand as a `ValueOperator` writing `state_action_value` (B, 1); pass it to `SACLoss` with
+    `num_qvalue_nets=2` for the twin critics.
+
+    Example:
+        >>> critic = make_critic("allegro", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+        >>> critic.in_keys
+        ['s_key', 'ibs', 'action']
+    """
+    cfg, spec = config or ModelConfig(), _spec(hand)
+    return ValueOperator(make_critic_network(spec, cfg).to(device), in_keys=[*_obs_keys(cfg), "action"])
