@@ -5,6 +5,7 @@ crossgrasp hands show NAME [--out PNG]     DOF, fingers, key points, and a pictu
 crossgrasp hands check PATH.yaml           validate a user's hand (exit 0 valid, 2 with the errors)
 crossgrasp hands gallery [--out PNG]       all shipped hands in one picture
 crossgrasp ibs show [--hand H] [--object NAME] [--out PNG]   a hand, an object and their IBS coloured by component
+crossgrasp transfer --hand NAME|YAML [--recipe YAML] [--updates N]   a new hand's adapter (policy frozen)
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
 """
 
@@ -62,6 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
     ishow.add_argument("--elevation", type=float, default=40.0, help="degrees")
     ishow.add_argument("--azimuth", type=float, default=20.0, help="degrees")
     ishow.add_argument("--out", type=Path, default=Path("runs/ibs/ibs.png"))
+
+    tr = verbs.add_parser("transfer", help="train a new hand's adapter, the policy frozen (recipes/transfer/)")
+    tr.add_argument("--hand", required=True, help="a shipped hand name or a path to your hand's YAML")
+    tr.add_argument("--recipe", type=Path, default=None, help="default: recipes/transfer/<hand>.yaml or default.yaml")
+    tr.add_argument("--updates", type=int, default=None, help="override the recipe's number of updates")
+    tr.add_argument("--out", type=Path, default=None, help="override the recipe's output folder")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -213,6 +221,63 @@ def _ibs_show(hand: str, objects: str, name: str, distance: float, elevation: fl
     return render_ibs(scene, out)
 
 
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+def _transfer(args) -> int:
+    import json
+
+    import torch
+    import yaml
+
+    from crossgrasp.adaptation import save_adapter, train_adapter
+    from crossgrasp.adaptation.evaluate import evaluate_adapter
+    from crossgrasp.hands import HandKinematics, load_hand
+    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.provenance import code_version
+
+    spec = load_hand(args.hand)
+    path = args.recipe
+    if path is None:
+        own = RECIPES / "transfer" / f"{spec.name}.yaml"
+        path = own if own.exists() else RECIPES / "transfer" / "default.yaml"
+    if not Path(path).exists():
+        print(f"error: recipe {path} not found; the shipped ones are in {RECIPES / 'transfer'}")
+        return 2
+    recipe = yaml.safe_load(Path(path).read_text()) or {}
+    unknown = set(recipe) - {"hand", "adapter", "train", "eval", "out"}
+    if unknown:
+        print(f"error: recipe {path} has unknown sections {sorted(unknown)}; valid: adapter, train, eval, out, hand")
+        return 2
+    train_kw = dict(recipe.get("train") or {})
+    if args.updates is not None:
+        train_kw["updates"] = args.updates
+    out = Path(args.out or recipe.get("out") or Path("runs/transfer") / spec.name)
+    out.mkdir(parents=True, exist_ok=True)
+    kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float32)
+    print(f"transfer to {spec.name} ({spec.num_fingers} fingers, {spec.dof} DOF): recipe {path}, output {out}")
+    adapter, history = train_adapter(
+        kin,
+        checkpoint=out / "train.pt",
+        progress=not args.no_progress,
+        adapter_kwargs=recipe.get("adapter"),
+        **train_kw,
+    )
+    meta = {"recipe": str(path), "updates": int(history["step"][-1]) if history["step"] else 0, "code": code_version()}
+    save_adapter(out / "adapter.pt", adapter, meta)
+    ev = recipe.get("eval") or {}
+    report = evaluate_adapter(kin, adapter, samples=int(ev.get("samples", 2048)), seed=int(ev.get("seed", 12345)))
+    report.update(meta, hand=spec.name, train_seconds=float(history["elapsed_s"][-1]) if history["elapsed_s"] else 0.0)
+    atomic_write_bytes(out / "report.json", json.dumps(report, indent=2).encode())
+    print(
+        f"adapter: {out / 'adapter.pt'}\n"
+        f"held-out reachable requests: median residual {100 * report['median_residual']:.1f}% of the request "
+        f"(zero action: 100%), self-collision after the step in {100 * report['self_collision_rate']:.2f}% of samples "
+        f"(all starts collision-free); report: {out / 'report.json'}"
+    )
+    return 0
+
+
 def _demo(out: Path) -> int:
     from crossgrasp.hands import HandKinematics, list_hands, load_hand
 
@@ -285,6 +350,8 @@ def main(argv: list[str] | None = None) -> int:
             return res
         print(res)
         return 0
+    if args.verb == "transfer":
+        return _transfer(args)
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

@@ -68,3 +68,31 @@ def test_ibs_show_unknown_object_names_valid_ones(tmp_path, capsys):
     assert main(["ibs", "show", "--objects", "smoke", "--object", "nope", "--out", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().out
     assert "no object 'nope'" in err and "box_40x60x80mm" in err
+
+
+def test_transfer_trains_an_adapter_resumes_and_refuses_the_wrong_hand(tmp_path, capsys):
+    import json
+
+    import pytest
+
+    from crossgrasp.adaptation import load_adapter
+    from crossgrasp.hands import load_hand
+
+    out = tmp_path / "allegro"
+    args = ["transfer", "--hand", "allegro", "--updates", "40", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "median residual" in text and "self-collision" in text
+    report = json.loads((out / "report.json").read_text())
+    assert report["hand"] == "allegro" and report["updates"] == 40 and 0 < report["median_residual"] < 1.0
+    # more updates on the same output folder continue from step 40
+    assert main(["transfer", "--hand", "allegro", "--updates", "60", "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "report.json").read_text())["updates"] == 60
+    assert load_adapter(out / "adapter.pt", load_hand("allegro")).dof == 16
+    with pytest.raises(ValueError, match="allegro"):
+        load_adapter(out / "adapter.pt", load_hand("shadow"))
+
+
+def test_transfer_unknown_recipe_fails_cleanly(tmp_path, capsys):
+    assert main(["transfer", "--hand", "allegro", "--recipe", str(tmp_path / "nope.yaml")]) == 2
+    assert "not found" in capsys.readouterr().out
