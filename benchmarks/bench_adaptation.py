@@ -78,8 +78,8 @@ def bench_hand(hand: str, args: argparse.Namespace) -> dict:
     )
     policy = sample_requests(kin, args.samples, gen, reachable_fraction=0.0, scale="full", fk=fk)
     starts, steps, _ = find_contact_starts(kin, args.contact_samples, gen)
-    contact = contact_requests(kin, fk, starts, steps, len(starts), gen, jitter=0.0, stretch=(1.0, 1.0))
-    contact.qpos, contact.dq_true = starts, steps  # every case exactly once, unaugmented
+    every_case = torch.arange(len(starts))  # each case once, unaugmented
+    contact = contact_requests(kin, fk, starts, steps, len(starts), gen, jitter=0.0, stretch=(1, 1), index=every_case)
 
     adapters: dict[str, torch.nn.Module] = {
         "zero": ZeroAdapter(),

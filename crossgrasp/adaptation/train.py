@@ -356,10 +356,12 @@ def contact_requests(
     max_joint: float = 0.025,
     jitter: float = 0.25,
     stretch: tuple[float, float] = (0.75, 1.25),
+    index: torch.Tensor | None = None,
 ) -> Requests:
     """Draw `batch` reachable requests from a contact bank (`find_contact_starts`), augmented: the start moved by up to
-    `jitter` x m per joint, the joint change scaled by U[stretch] (both clipped to the box and the limits)."""
-    i = torch.randint(len(starts), (batch,), generator=generator)
+    `jitter` x m per joint, the joint change scaled by U[stretch] (both clipped to the box and the limits). `index`
+    (batch,) picks the cases instead of a uniform draw (with `jitter=0, stretch=(1, 1)`: the bank itself, in order)."""
+    i = torch.randint(len(starts), (batch,), generator=generator) if index is None else index
     C, dtype = starts.shape[1], starts.dtype
     q = starts[i] + jitter * max_joint * (2 * torch.rand(batch, C, generator=generator, dtype=dtype) - 1)
     q = torch.minimum(torch.maximum(q, kin.lower), kin.upper)
