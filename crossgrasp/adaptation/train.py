@@ -17,16 +17,23 @@ Training distribution (`sample_requests`, drawn through a `RequestPool`):
   irreducible misses dominated the gradient and left a 2.5x larger residual on reachable requests (Shadow, 3k
   updates: 0.114 against 0.047 after the other changes), while the adapter's miss on them stays within 1 % of OB-IK's.
 
-L_self schedule and cost. `kin.self_collision` forward + backward costs 1-1.5 ms per sample on one core (Shadow; the
-batched FK of L_point about 0.035 ms per sample), so it is evaluated every `self_collision_every` = 10 updates (the
-predecessor's every-10) on `self_collision_batch` = 16 samples, which costs ~2.5 ms per update on average (Shadow).
-Two measured problems with evaluating it, as literally stated, on random batch samples with one optimizer:
+L_self schedule and cost. `kin.self_collision` forward + backward costs 1-1.5 ms per sample on one core, and one
+L_self step (16 contact requests: their FK, an extra adapter forward/backward, L_self and an optimizer step) measured
+25 ms on Shadow and 20 ms on Allegro. Evaluated every 20 updates (`self_collision_every`) it adds ~1.3 ms to an
+average update of 9.1 ms (Shadow, batch 96, one thread): 50k Shadow updates took 455 s plus a 19 s contact search
+(7.9 min alone on the machine); the other hands 517-631 s with two trainings sharing the two cores
+(`checkpoints/adapters/README.md`). The predecessor's every-10 would give ~8.9 min alone and over 10 min whenever the
+machine is shared. Batches are drawn from a pool of 1536 requests of which 96 are replaced every 8 updates
+(`sample_reuse`): a no-grad FK costs ~1.5 ms whatever its size.
+
+Where L_self is evaluated. Two measured problems with evaluating it, as literally stated, on random batch samples
+with one optimizer:
 
 1. it is zero (no gradient) on almost every collision-free start and, at the many colliding starts, demands an
    escape whatever the request: L_self's gradient is ~1500x L_point's, so with one Adam it took over the optimiser
    (residual 0.19 against 0.03 without it, Shadow, 3k updates) without lowering the collision rate of held-out steps;
 2. so L_self is evaluated on *contact requests* instead: reachable requests from collision-free starts whose exact
-   joint change penetrates, found once by search (`find_contact_starts`, `contact_bank` = 256 cases, 13-25 s on one
+   joint change penetrates, found once by search (`find_contact_starts`, `contact_bank` = 256 cases, 18-42 s on one
    core) and drawn with jitter (`contact_requests`), and its steps use their own Adam state
    (`self_collision_optimizer="separate"`, loss L_point + w L_self on those samples) so that the barrier's large
    gradients do not rescale the tracking steps. "shared" gives the paper-literal single-optimizer sum.
