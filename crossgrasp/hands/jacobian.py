@@ -23,7 +23,7 @@ from torch import nn
 
 from crossgrasp.hands.kinematics import HandKinematics
 
-__all__ = ["JacobianAdapter", "KeyPointJacobian"]
+__all__ = ["JacobianAdapter", "KeyPointJacobian", "check_adapter_inputs"]
 
 logger = logging.getLogger(__name__)
 
@@ -203,16 +203,44 @@ class KeyPointJacobian(nn.Module):
         )
 
 
-def _check(name: str, x: torch.Tensor, shape: tuple[int, ...], pretty: str) -> torch.Tensor:
-    """Unsqueeze an unbatched input, check its trailing shape, and that it is finite; returns the batched tensor."""
+def _batched(name: str, x: torch.Tensor, shape: tuple[int, ...], pretty: str) -> torch.Tensor:
     if not torch.is_tensor(x):
         raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     x = x.unsqueeze(0) if x.dim() == len(shape) else x
     if x.dim() != len(shape) + 1 or tuple(x.shape[1:]) != shape:
         raise ValueError(f"{name} must have shape {pretty} (or without the batch dimension), got {tuple(x.shape)}")
-    if not torch.isfinite(x).all():
-        raise ValueError(f"{name} has non-finite values (NaN or inf)")
     return x
+
+
+def check_adapter_inputs(
+    qpos: torch.Tensor,
+    key_points: torch.Tensor,
+    displacement: torch.Tensor,
+    dof: int,
+    num_fingers: int,
+    *,
+    finite: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Validate (and batch) the adapter interface's inputs; returns them as (B, C), (B, 2K+1, 3), (B, K, 2, 3).
+
+    Unbatched inputs (no leading B) are treated as B = 1. Raises `ValueError` naming the expected shape, or the input
+    with NaN / inf values when `finite`.
+    """
+    C, K = dof, num_fingers
+    qpos = _batched("qpos", qpos, (C,), f"(B, {C})")
+    key_points = _batched("key_points", key_points, (2 * K + 1, 3), f"(B, {2 * K + 1}, 3)")
+    displacement = _batched("displacement", displacement, (K, 2, 3), f"(B, {K}, 2, 3)")
+    B = qpos.shape[0]
+    if key_points.shape[0] != B or displacement.shape[0] != B:
+        raise ValueError(
+            f"batch sizes differ: qpos {tuple(qpos.shape)}, key_points {tuple(key_points.shape)}, "
+            f"displacement {tuple(displacement.shape)}"
+        )
+    if finite:
+        for name, x in (("qpos", qpos), ("key_points", key_points), ("displacement", displacement)):
+            if not torch.isfinite(x).all():
+                raise ValueError(f"{name} has non-finite values (NaN or inf)")
+    return qpos, key_points, displacement
 
 
 class JacobianAdapter(nn.Module):
@@ -314,15 +342,8 @@ class JacobianAdapter(nn.Module):
         """(B, C) joints, (B, 2K+1, 3) key points, (B, K, 2, 3) displacements -> (B, C) joint change."""
         spec = self.kin.spec
         C, K = spec.dof, spec.num_fingers
-        qpos = _check("qpos", qpos, (C,), f"(B, {C})")
-        key_points = _check("key_points", key_points, (2 * K + 1, 3), f"(B, {2 * K + 1}, 3)")
-        displacement = _check("displacement", displacement, (K, 2, 3), f"(B, {K}, 2, 3)")
+        qpos, key_points, displacement = check_adapter_inputs(qpos, key_points, displacement, C, K)
         B = qpos.shape[0]
-        if key_points.shape[0] != B or displacement.shape[0] != B:
-            raise ValueError(
-                f"batch sizes differ: qpos {tuple(qpos.shape)}, key_points {tuple(key_points.shape)}, "
-                f"displacement {tuple(displacement.shape)}"
-            )
         dtype = self.kin.coupling.dtype
         q0 = qpos.to(dtype)
         e = displacement.to(dtype).reshape(B, 6 * K)
