@@ -91,9 +91,10 @@ def test_every_near_finger_has_ibs_points_toward_the_object(kins, ycb):
     assert checked >= 10  # the configurations do bring fingers near objects
 
 
-def test_narrow_band_equals_dense_grid(kins, ycb):
+@pytest.mark.parametrize("backend", ["numba", "pykdtree"])
+def test_narrow_band_equals_dense_grid(kins, ycb, backend):
     """Pruning never loses a candidate: the same cells as every cell of the dense grid, with far fewer evaluated."""
-    cfg = IBSConfig(num_points=20000, refine_steps=0)
+    cfg = IBSConfig(num_points=20000, refine_steps=0, backend=backend)
     for scene in _random_scenes(kins, ycb, 3, seed=2):
         fast = _sample(scene, cfg)
         dense = ibs_dense_reference(
@@ -214,6 +215,8 @@ def test_a_hand_pushed_into_the_object_collides(kins, ycb):
         ({"num_points": 0}, "num_points"),
         ({"coarsest_stride": 3}, "power of 2"),
         ({"prune_eps": -0.1}, "prune_eps"),
+        ({"prune_slack": -1.0}, "prune_slack"),
+        ({"backend": "faiss"}, "backend must be one of"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, message):

@@ -27,6 +27,14 @@ Refinement (closed form)
     site, t = (d_far^2 - d_near^2) / (2 (d_far - d_near cos theta)), theta the angle between the two unit vectors,
     puts it on the bisector plane of a and b; the nearest sites are then queried again (`refine_steps` times).
 
+Backends (`IBSConfig.backend`)
+    "numba" (default): the narrow band, the refinement and the queries run compiled (`crossgrasp.geometry.ibs_kernels`):
+    bounding-volume hierarchies searched from a site known to be near (the parent cell's), slack-approximate queries
+    at strides >= 2 (interval bounds keep the pruning exact), exact ones at stride 1, and after a refinement step only
+    the nearer cloud is searched again (the farther one's site provably stays a nearest one). The hand tree's topology
+    is kept across frames and its boxes refit. "pykdtree": the same algorithm in numpy over pykdtree queries, kept as
+    the reference. Both give the same candidate set and, barring ties between sites, the same record.
+
 Shapes: every point array is (N, 3) in one common frame (the world frame in crossgrasp).
 
 Example:
@@ -48,8 +56,18 @@ import math
 import numpy as np
 from pykdtree.kdtree import KDTree
 
-__all__ = ["IBS", "IBSConfig", "IBSSampler", "ibs_contacts", "ibs_dense_reference", "ibs_feature_dim", "ibs_features"]
+__all__ = [
+    "BACKENDS",
+    "IBS",
+    "IBSConfig",
+    "IBSSampler",
+    "ibs_contacts",
+    "ibs_dense_reference",
+    "ibs_feature_dim",
+    "ibs_features",
+]
 
+BACKENDS = ("numba", "pykdtree")
 _OFFSETS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
 
 
@@ -65,8 +83,13 @@ class IBSConfig:
         refine_steps: closed-form steps toward the bisector (the paper: one; 0 keeps the cell centres).
         max_inside_depth: candidates deeper than this x spacing inside the scene or the hand are dropped (needs normals).
         coarsest_stride: stride (in cells, a power of 2) of the first grid evaluated; 0 picks the largest <= v / 2.
-        prune_eps: cells are pruned with (1 + prune_eps)-approximate nearest neighbours (interval bounds keep the
-            pruning exact); the kept candidates are always decided with exact distances. 0 makes every query exact.
+        prune_eps: "pykdtree" backend: cells at strides >= 4 are pruned with (1 + prune_eps)-approximate nearest
+            neighbours (interval bounds keep the pruning exact); the candidates are always decided with exact
+            distances. 0 makes every query exact.
+        prune_slack: "numba" backend: cells at strides >= 2 are pruned with nearest neighbours at most prune_slack x
+            spacing too far (interval bounds keep the pruning exact); the candidates are decided with exact distances.
+        backend: "numba" (compiled hint-seeded BVH queries, `crossgrasp.geometry.ibs_kernels`; the default) or
+            "pykdtree" (the reference path: pykdtree queries and numpy). Both give the same candidate set.
     """
 
     radius: float = 0.18
@@ -77,6 +100,8 @@ class IBSConfig:
     max_inside_depth: float = 1.0
     coarsest_stride: int = 0
     prune_eps: float = 0.5
+    prune_slack: float = 0.25
+    backend: str = "numba"
 
     def __post_init__(self) -> None:
         problems = []
@@ -92,6 +117,10 @@ class IBSConfig:
             problems.append(f"refine_steps must be >= 0, got {self.refine_steps!r}")
         if not self.prune_eps >= 0:
             problems.append(f"prune_eps must be >= 0, got {self.prune_eps!r}")
+        if not (self.prune_slack >= 0 and math.isfinite(self.prune_slack)):
+            problems.append(f"prune_slack must be a finite number >= 0 (in cells), got {self.prune_slack!r}")
+        if self.backend not in BACKENDS:
+            problems.append(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.coarsest_stride < 0 or (self.coarsest_stride & (self.coarsest_stride - 1)):
             problems.append(f"coarsest_stride must be 0 (automatic) or a power of 2, got {self.coarsest_stride!r}")
         if problems:
@@ -160,11 +189,18 @@ def _check_cloud(name: str, pts: np.ndarray | None, normals: np.ndarray | None) 
 
 
 class _Cloud:
-    """A point cloud with its KD-tree and optional unit normals."""
+    """A point cloud with its KD-tree (built on the first query) and optional unit normals."""
 
     def __init__(self, pts: np.ndarray, normals: np.ndarray | None) -> None:
         self.pts, self.normals = pts, normals
-        self.tree = KDTree(pts) if len(pts) else None
+        self._tree: KDTree | None = None
+        self.bvh = None  # the numba backend's tree (crossgrasp.geometry.ibs_kernels), built by IBSSampler
+
+    @property
+    def tree(self) -> KDTree:
+        if self._tree is None:
+            self._tree = KDTree(self.pts)
+        return self._tree
 
     def query(self, x: np.ndarray, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         if len(x) == 0:
@@ -181,17 +217,28 @@ class _Cloud:
 
 
 class IBSSampler:
-    """Samples the IBS of a hand and a scene; keeps the scene's KD-tree while the scene cloud is unchanged.
+    """Samples the IBS of a hand and a scene; keeps the scene's search structure while the scene cloud is unchanged.
+
+    With the "numba" backend it also keeps the hand tree's topology while the hand cloud has the same number of points
+    (a posed hand: the same surface samples, moved) and refits its boxes to each new cloud, which keeps every query
+    exact; the tree is built anew when the refit leaves are `rebuild_ratio` times as spread as freshly built ones.
 
     Args:
         config: sampling parameters.
         seed: seeds the resampling to `num_points`.
+        rebuild_ratio: see above (> 1).
     """
 
-    def __init__(self, config: IBSConfig | None = None, *, seed: int = 0) -> None:
+    def __init__(self, config: IBSConfig | None = None, *, seed: int = 0, rebuild_ratio: float = 1.5) -> None:
+        if not rebuild_ratio > 1:
+            raise ValueError(f"rebuild_ratio must be > 1, got {rebuild_ratio!r}")
         self.config = config or IBSConfig()
         self.rng = np.random.default_rng(seed)
+        self.rebuild_ratio = rebuild_ratio
         self._scene: _Cloud | None = None
+        self._hand_tree = None  # numba backend: (tree, leaf extent when built)
+        self._work: np.ndarray | None = None
+        self.hand_tree_builds = 0  # how often the hand tree was built (not refit), for tests and benchmarks
 
     def _scene_cloud(self, pts: np.ndarray, normals: np.ndarray | None) -> _Cloud:
         s = self._scene
@@ -226,8 +273,53 @@ class IBSSampler:
             return IBS.empty(cfg.num_points)
         hand = _Cloud(hand_points, hand_normals)
         scene = self._scene_cloud(scene_points, scene_normals)
+        if cfg.backend == "numba":
+            return self._sample_numba(centre, hand, scene)
         cand, evaluated = _narrow_band(centre, hand, scene, cfg)
-        return _finish(cand, hand, scene, cfg, self.rng, evaluated)
+        cand = _drop_inside(cand, hand, scene, cfg)
+        if cand is None:
+            return IBS.empty(cfg.num_points, evaluated)
+        x, dh, ih, ds, is_ = cand
+        for _ in range(cfg.refine_steps):
+            x = _bisector_step(x, hand.pts[ih], dh, scene.pts[is_], ds)
+            dh, ih = hand.query(x)
+            ds, is_ = scene.query(x)
+        return _resample(x, dh, ih, ds, is_, hand, scene, cfg, self.rng, evaluated)
+
+    def _hand_bvh(self, pts: np.ndarray):
+        from crossgrasp.geometry import ibs_kernels as kern
+
+        if self._hand_tree is not None and self._hand_tree[0][0].shape == pts.shape:
+            tree = kern.refit_tree(self._hand_tree[0], pts)
+            if kern.leaf_extent(tree) <= self.rebuild_ratio * self._hand_tree[1]:
+                return tree
+        tree = kern.build_tree(pts)
+        self._hand_tree = (tree, kern.leaf_extent(tree))
+        self.hand_tree_builds += 1
+        return tree
+
+    def _sample_numba(self, centre: np.ndarray, hand: _Cloud, scene: _Cloud) -> IBS:
+        from crossgrasp.geometry import ibs_kernels as kern
+
+        cfg, h = self.config, self.config.spacing
+        if scene.bvh is None:
+            scene.bvh = kern.build_tree(scene.pts)
+        H, S = self._hand_bvh(hand.pts), scene.bvh
+        top = math.ceil(cfg.v / cfg.stride) * cfg.stride
+        if self._work is None or len(self._work) != (2 * top + 1) ** 3:
+            self._work = np.zeros((2 * top + 1) ** 3, dtype=np.int32)
+        tau = cfg.threshold * h
+        cells, dh, ih, ds, is_, evaluated, _ = kern.narrow_band(
+            centre, h, cfg.v, tau, cfg.stride, H, S, self._work, cfg.prune_slack * h
+        )
+        x = centre + cells * h
+        ih_orig, is_orig = H[1][ih], S[1][is_]
+        limit = cfg.max_inside_depth * h
+        keep = (scene.depth_inside(x, is_orig, ds) <= limit) & (hand.depth_inside(x, ih_orig, dh) <= limit)
+        if not keep.any():
+            return IBS.empty(cfg.num_points, evaluated)
+        x, dh, ih, ds, is_ = kern.refine(H, S, x[keep], dh[keep], ih[keep], ds[keep], is_[keep], cfg.refine_steps)
+        return _resample(x, dh, H[1][ih], ds, S[1][is_], hand, scene, cfg, self.rng, evaluated)
 
 
 def _evaluate(centre, idx, h, hand: _Cloud, scene: _Cloud, eps: float = 0.0):
@@ -299,22 +391,19 @@ def _narrow_band(centre: np.ndarray, hand: _Cloud, scene: _Cloud, cfg: IBSConfig
         idx = cells[n_ok == parents]  # every parent was kept and none rules the cell out
 
 
-def _finish(cand, hand: _Cloud, scene: _Cloud, cfg: IBSConfig, rng, evaluated: int) -> IBS:
-    """Drop deep inside points, refine onto the bisector, resample to `num_points`."""
-    h, n = cfg.spacing, cfg.num_points
+def _drop_inside(cand, hand: _Cloud, scene: _Cloud, cfg: IBSConfig):
+    """The candidates less those deeper than `max_inside_depth` cells inside the scene or the hand (None if none)."""
     if cand is None or len(cand[0]) == 0:
-        return IBS.empty(n, evaluated)
+        return None
     x, dh, ih, ds, is_ = cand
-    limit = cfg.max_inside_depth * h
+    limit = cfg.max_inside_depth * cfg.spacing
     keep = (scene.depth_inside(x, is_, ds) <= limit) & (hand.depth_inside(x, ih, dh) <= limit)
-    x, dh, ih, ds, is_ = x[keep], dh[keep], ih[keep], ds[keep], is_[keep]
-    if len(x) == 0:
-        return IBS.empty(n, evaluated)
-    for _ in range(cfg.refine_steps):
-        x = _bisector_step(x, hand.pts[ih], dh, scene.pts[is_], ds)
-        dh, ih = hand.query(x)
-        ds, is_ = scene.query(x)
-    m = len(x)
+    return None if not keep.any() else (x[keep], dh[keep], ih[keep], ds[keep], is_[keep])
+
+
+def _resample(x, dh, ih, ds, is_, hand: _Cloud, scene: _Cloud, cfg: IBSConfig, rng, evaluated: int) -> IBS:
+    """The IBS record of the (refined) points, resampled to `num_points` rows."""
+    m, n = len(x), cfg.num_points
     pick = rng.choice(m, n, replace=False) if m >= n else np.concatenate([np.arange(m), rng.integers(m, size=n - m)])
     x, dh, ih, ds, is_ = x[pick], dh[pick], ih[pick], ds[pick], is_[pick]
     u_h = _unit(hand.pts[ih] - x, dh)
@@ -367,7 +456,15 @@ def ibs_dense_reference(
     idx = idx[np.linalg.norm(idx, axis=1) <= cfg.v]
     x, dh, ih, ds, is_ = _evaluate(centre, idx, cfg.spacing, hand, scene)
     c = np.abs(dh - ds) <= cfg.threshold * cfg.spacing
-    return _finish((x[c], dh[c], ih[c], ds[c], is_[c]), hand, scene, cfg, np.random.default_rng(seed), len(idx))
+    cand = _drop_inside((x[c], dh[c], ih[c], ds[c], is_[c]), hand, scene, cfg)
+    if cand is None:
+        return IBS.empty(cfg.num_points, len(idx))
+    x, dh, ih, ds, is_ = cand
+    for _ in range(cfg.refine_steps):
+        x = _bisector_step(x, hand.pts[ih], dh, scene.pts[is_], ds)
+        dh, ih = hand.query(x)
+        ds, is_ = scene.query(x)
+    return _resample(x, dh, ih, ds, is_, hand, scene, cfg, np.random.default_rng(seed), len(idx))
 
 
 def _brute_nn(x: np.ndarray, pts: np.ndarray, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
