@@ -69,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--recipe", type=Path, default=None, help="default: recipes/transfer/<hand>.yaml or default.yaml")
     tr.add_argument("--updates", type=int, default=None, help="override the recipe's number of updates")
     tr.add_argument("--out", type=Path, default=None, help="override the recipe's output folder")
+    tr.add_argument("--threads", type=int, default=1, help="torch intra-op threads (the recipes were timed with 1)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
@@ -232,6 +233,7 @@ def _transfer(args) -> int:
 
     from crossgrasp.adaptation import save_adapter, train_adapter
     from crossgrasp.adaptation.evaluate import evaluate_adapter
+    from crossgrasp.adaptation.train import adapter_meta
     from crossgrasp.hands import HandKinematics, load_hand
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.provenance import code_version
@@ -254,26 +256,33 @@ def _transfer(args) -> int:
         train_kw["updates"] = args.updates
     out = Path(args.out or recipe.get("out") or Path("runs/transfer") / spec.name)
     out.mkdir(parents=True, exist_ok=True)
+    if args.threads < 1:
+        print(f"error: --threads must be >= 1, got {args.threads}")
+        return 2
+    torch.set_num_threads(args.threads)
     kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float32)
     print(f"transfer to {spec.name} ({spec.num_fingers} fingers, {spec.dof} DOF): recipe {path}, output {out}")
-    adapter, history = train_adapter(
+    adapter, _ = train_adapter(
         kin,
         checkpoint=out / "train.pt",
         progress=not args.no_progress,
         adapter_kwargs=recipe.get("adapter"),
         **train_kw,
     )
-    meta = {"recipe": str(path), "updates": int(history["step"][-1]) if history["step"] else 0, "code": code_version()}
+    meta = adapter_meta(
+        out / "train.pt", recipe=str(path), adapter_kwargs=recipe.get("adapter") or {}, threads=args.threads,
+        code=code_version(),
+    )  # fmt: skip
     save_adapter(out / "adapter.pt", adapter, meta)
     ev = recipe.get("eval") or {}
     report = evaluate_adapter(kin, adapter, samples=int(ev.get("samples", 2048)), seed=int(ev.get("seed", 12345)))
-    report.update(meta, hand=spec.name, train_seconds=float(history["elapsed_s"][-1]) if history["elapsed_s"] else 0.0)
+    report.update({k: meta[k] for k in ("recipe", "updates", "code", "hand", "train_seconds", "contact_bank")})
     atomic_write_bytes(out / "report.json", json.dumps(report, indent=2).encode())
     print(
         f"adapter: {out / 'adapter.pt'}\n"
         f"held-out reachable requests: median residual {100 * report['median_residual']:.1f}% of the request "
         f"(zero action: 100%), self-collision after the step in {100 * report['self_collision_rate']:.2f}% of samples "
-        f"(all starts collision-free); report: {out / 'report.json'}"
+        f"(starts and exact targets collision-free); report: {out / 'report.json'}"
     )
     return 0
 

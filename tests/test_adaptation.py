@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -16,10 +18,12 @@ from crossgrasp.adaptation import (
     train_adapter,
 )
 from crossgrasp.adaptation.checkpoint import read_checkpoint
-from crossgrasp.adaptation.train import COLLISION_THRESHOLD, contact_requests, find_contact_starts, point_error
+from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests, find_contact_starts
+from crossgrasp.adaptation.losses import point_error
 from crossgrasp.hands import HandKinematics, load_hand
 
 THR = COLLISION_THRESHOLD
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -350,3 +354,154 @@ def test_obik_argument_errors(kins):
             OptimisationIK(kin, **kw)
     with pytest.raises(ValueError, match=r"displacement must have shape \(B, 4, 2, 3\)"):
         OptimisationIK(kin)(torch.zeros(1, 16), torch.zeros(1, 9, 3), torch.zeros(1, 5, 2, 3))
+    with pytest.raises(RuntimeError, match=r"outside torch\.inference_mode"), torch.inference_mode():
+        OptimisationIK(kin)(torch.zeros(1, 16), torch.zeros(1, 9, 3), torch.zeros(1, 4, 2, 3))
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# in the pipeline: AdapterTransform
+
+
+class _Spy(torch.nn.Module):
+    """Records whether it was called in inference mode; returns a fixed joint change."""
+
+    def __init__(self, inner: torch.nn.Module, needs_autograd: bool = False) -> None:
+        super().__init__()
+        self.inner, self.needs_autograd, self.modes = inner, needs_autograd, []
+
+    def forward(self, qpos, key_points, displacement):
+        self.modes.append((torch.is_inference_mode_enabled(), torch.is_grad_enabled()))
+        return self.inner(qpos, key_points, displacement)
+
+
+def test_adapter_transform_runs_the_learned_adapter_in_inference_mode(kins):
+    """The learned adapter runs under inference mode, the env action it yields is an ordinary tensor (it can meet
+    autograd later), and the kinematics, the adapter and its training still work afterwards."""
+    from crossgrasp.transforms.adapter import AdapterTransform
+
+    kin = kins["allegro"]
+    learned = load_adapter(ROOT / "checkpoints/adapters/allegro.pt", kin.spec)
+    spy = _Spy(learned)
+    t = AdapterTransform(kin, spy)
+    action = torch.zeros(2, t.action_dim)
+    action[:, :24] = 0.002
+    q = kin.rest_pose().expand(2, -1).clone()
+    out = t.joint_action(action, q)
+    assert spy.modes == [(True, False)]
+    assert not out.is_inference() and not out.requires_grad
+    with torch.no_grad():  # the same numbers as a direct no_grad call
+        kp = kin.key_points(q)
+        torch.testing.assert_close(out[:, 6:22], learned(q, kp, action[:, :24].reshape(2, 4, 2, 3)))
+    w = torch.ones(2, 16 + 7, requires_grad=True)
+    (out * w).sum().backward()  # an inference tensor would refuse to be saved for backward here
+    assert w.grad is not None
+    qq = q.clone().requires_grad_(True)
+    kin.self_collision(qq + learned(qq, kin.key_points(qq), torch.zeros(2, 4, 2, 3))).sum().backward()
+    assert qq.grad is not None
+    train_adapter(
+        kin, updates=2, batch=8, contact_bank=2, self_collision_every=1, self_collision_batch=2, progress=False
+    )
+
+
+def test_adapter_transform_runs_obik_without_inference_mode(kins):
+    """OptimisationIK needs autograd inside: AdapterTransform calls it under no_grad, not inference mode."""
+    from crossgrasp.transforms.adapter import AdapterTransform
+
+    kin = kins["allegro"]
+    ik = OptimisationIK(kin, iterations=5)
+    assert ik.needs_autograd
+    spy = _Spy(ik, needs_autograd=True)
+    t = AdapterTransform(kin, spy)
+    action = torch.zeros(1, t.action_dim)
+    action[:, :24] = 0.002
+    out = t.joint_action(action, kin.rest_pose().unsqueeze(0))
+    assert spy.modes == [(False, False)]
+    assert out[:, 6:22].abs().max() > 0  # it moved
+
+
+# --------------------------------------------------------------------------------------------------------------------
+# held-out evaluation and the committed adapters
+
+HANDS = ("shadow", "schunk_svh", "allegro", "mano", "rutgers")
+
+
+class _Zero(torch.nn.Module):
+    def forward(self, qpos, key_points, displacement):
+        return torch.zeros_like(qpos)
+
+
+def test_held_out_requests_have_collision_free_starts_and_targets(kins):
+    from crossgrasp.adaptation.evaluate import held_out_requests
+
+    kin = kins["shadow"]  # ~7 % of its free starts' exact targets penetrate: the filter is not vacuous here
+    fk = FingerKeyPoints(kin)
+    req, target_free = held_out_requests(kin, 96, torch.Generator().manual_seed(11), fk=fk)
+    assert len(req) == 96 and req.reachable.all()
+    assert 0.5 < target_free < 1.0
+    with torch.no_grad():
+        assert (kin.self_collision(req.qpos) <= THR).all()
+        assert (kin.self_collision(req.qpos + req.dq_true) <= THR).all()
+    assert _miss(kin, req, req.dq_true).max() < 1e-5  # dj_true answers them exactly
+    assert req.dq_true.abs().max() <= 0.025 + 1e-7
+
+
+def test_evaluate_adapter_zero_action_baseline(kins):
+    from crossgrasp.adaptation.evaluate import evaluate_adapter
+
+    r = evaluate_adapter(kins["allegro"], _Zero(), samples=32)
+    assert r["median_residual"] == pytest.approx(1.0) and r["self_collision_rate"] == 0.0
+    assert 1.0 < r["median_request_mm"] < 10.0 and 0.0 < r["target_free_fraction"] <= 1.0
+
+
+@pytest.mark.parametrize("hand", HANDS)
+def test_committed_adapter_meets_the_transfer_targets(hand):
+    """checkpoints/adapters/<hand>.pt on held-out requests (start and exact target collision-free): median residual
+    <= 10 % of the request, self-collision after the step in <= 1 % of samples (measured on 2048 with
+    benchmarks/bench_adaptation.py: 2.4-4.2 % and 0-0.3 %)."""
+    from crossgrasp.adaptation.evaluate import evaluate_adapter
+
+    spec = load_hand(hand)
+    kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float32)
+    r = evaluate_adapter(kin, load_adapter(ROOT / f"checkpoints/adapters/{hand}.pt", spec), samples=400, seed=7)
+    assert r["median_residual"] <= 0.10
+    assert r["self_collision_rate"] <= 0.01
+
+
+@pytest.mark.parametrize("hand", HANDS)
+def test_recipe_states_what_produced_the_committed_adapter(hand):
+    """recipes/transfer/<hand>.yaml: the training settings and the network of checkpoints/adapters/<hand>.pt."""
+    import yaml
+
+    from crossgrasp.adaptation import TrainSettings
+
+    recipe = yaml.safe_load((ROOT / f"recipes/transfer/{hand}.yaml").read_text())
+    payload = read_checkpoint(ROOT / f"checkpoints/adapters/{hand}.pt")
+    assert recipe["hand"] == hand == payload["meta"]["hand"]
+    settings = payload["meta"]["settings"]
+    assert set(recipe["train"]) == set(settings)  # every field stated
+    assert TrainSettings(**recipe["train"]) == TrainSettings(**settings)
+    config = payload["config"]
+    for name, value in recipe["adapter"].items():
+        assert config[name] == value, name
+    default = yaml.safe_load((ROOT / "recipes/transfer/default.yaml").read_text())
+    assert default["train"] == recipe["train"] and default["adapter"] == recipe["adapter"]
+
+
+def test_requests_select_cat_and_point_loss(kins):
+    from crossgrasp.adaptation.losses import point_loss, self_collision_loss
+    from crossgrasp.adaptation.requests import Requests
+
+    kin = kins["allegro"]
+    fk = FingerKeyPoints(kin)
+    req = sample_requests(kin, 8, torch.Generator().manual_seed(12), reachable_fraction=0.5, fk=fk)
+    both = Requests.cat([req.select(req.reachable), req.select(~req.reachable)])
+    assert both.reachable[:4].all() and not both.reachable[4:].any()
+    with pytest.raises(ValueError, match="at least one"):
+        Requests.cat([])
+    zero = torch.zeros_like(req.qpos)
+    per = 0.5 * point_error(fk, req, zero).square().sum((1, 2))
+    w = torch.where(req.reachable, 1.0, 0.1)
+    torch.testing.assert_close(point_loss(fk, req, zero, policy_weight=0.1), (per * w).mean())
+    torch.testing.assert_close(point_loss(fk, req, zero), per.mean())
+    assert float(point_loss(fk, req.select(req.reachable), req.dq_true[req.reachable])) < 1e-10
+    torch.testing.assert_close(self_collision_loss(kin, req.qpos, zero), kin.self_collision(req.qpos).mean())

@@ -88,7 +88,13 @@ def test_transfer_trains_an_adapter_resumes_and_refuses_the_wrong_hand(tmp_path,
     # more updates on the same output folder continue from step 40
     assert main(["transfer", "--hand", "allegro", "--updates", "60", "--out", str(out), "--no-progress"]) == 0
     assert json.loads((out / "report.json").read_text())["updates"] == 60
-    assert load_adapter(out / "adapter.pt", load_hand("allegro")).dof == 16
+    adapter = load_adapter(out / "adapter.pt", load_hand("allegro"))
+    assert adapter.dof == 16 and adapter.hidden == (96, 96)
+    # the adapter's meta records the recipe and every training setting (as checkpoints/adapters/*.pt do)
+    meta = adapter.meta
+    assert meta["recipe"].endswith("allegro.yaml") and meta["updates"] == 60 and meta["hand"] == "allegro"
+    assert meta["settings"]["batch"] == 96 and meta["settings"]["updates"] == 60 and meta["threads"] == 1
+    assert meta["contact_bank"]["found"] == 256 and meta["train_seconds"] > 0
     with pytest.raises(ValueError, match="allegro"):
         load_adapter(out / "adapter.pt", load_hand("shadow"))
 

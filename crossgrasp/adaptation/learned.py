@@ -403,7 +403,7 @@ class LearnedAdapter(nn.Module):
             [q, key_points.reshape(B, -1).to(dtype), displacement.reshape(B, -1).to(dtype), self._const.expand(B, 2)],
             dim=1,
         )  # (B, D + 2): the raw input, then PAD = 0 and ONE = 1
-        if not math.isfinite(float(x.sum())):  # NaN or inf anywhere makes the sum non-finite; one reduction
+        if not math.isfinite(float(x.detach().sum())):  # NaN or inf anywhere makes the sum non-finite; one reduction
             check_adapter_inputs(qpos, key_points, displacement, C, K)  # names the culprit
         xn = torch.addcmul(offset, x, gain)  # normalised (PAD stays 0, ONE 1)
         h0 = xn[:, in_index].transpose(0, 1)  # (G, B, n_in): each layer is one baddbmm over the groups

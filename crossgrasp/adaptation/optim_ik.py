@@ -2,7 +2,7 @@
 
 After Qin et al. 2022 ("From one hand to multiple hands"), whose retargeting solves, per frame, a small optimisation
 over the joint angles with the previous frame as the start. Here, per call and per sample, the joint change dq is
-optimised from dq = 0 to minimise the adapter objective of `crossgrasp.adaptation.train`:
+optimised from dq = 0 to minimise the adapter objective of `crossgrasp.adaptation.losses`:
 
     OB-IK:     1/2 sum over the 2K finger key points |FK(j + dq) - FK(j) - dp|^2
     OB-IK+SC:  the same + w * kin.self_collision(j + dq)           (w = 0.01 by default, see below)
@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from crossgrasp.adaptation.learned import check_adapter_inputs
-from crossgrasp.adaptation.train import FingerKeyPoints
+from crossgrasp.adaptation.requests import FingerKeyPoints
 from crossgrasp.hands.kinematics import HandKinematics
 
 __all__ = ["OptimisationIK"]
@@ -69,6 +69,8 @@ class OptimisationIK(nn.Module):
         >>> ik(q, kin.key_points(q), torch.zeros(1, 5, 2, 3)).abs().max().item()
         0.0
     """
+
+    needs_autograd = True  # it runs Adam inside forward: not callable under torch.inference_mode (AdapterTransform)
 
     def __init__(
         self,
@@ -103,6 +105,11 @@ class OptimisationIK(nn.Module):
 
     def forward(self, qpos: torch.Tensor, key_points: torch.Tensor, displacement: torch.Tensor) -> torch.Tensor:
         """(B, C) joints, (B, 2K+1, 3) key points, (B, K, 2, 3) displacements -> (B, C) joint change."""
+        if torch.is_inference_mode_enabled():
+            raise RuntimeError(
+                "OptimisationIK optimises dq with autograd inside forward: call it outside torch.inference_mode "
+                "(torch.no_grad is fine)"
+            )
         kin = self.kin
         C, K = kin.spec.dof, kin.spec.num_fingers
         qpos, key_points, displacement = check_adapter_inputs(qpos, key_points, displacement, C, K)

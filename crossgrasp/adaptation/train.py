@@ -1,21 +1,9 @@
 """Self-supervised training of a `LearnedAdapter` (paper section 4): L = L_point + w L_self, w = 1.
 
-Objective, per sample (j the joint angles, p the current finger key points, dp the requested displacements, dj the
-adapter's output):
-
-    L_point = 1/2 sum over the 2K finger key points |FK(j + dj) - p - dp|^2        (m^2; differentiable FK, float32)
-    L_self  = kin.self_collision(j + dj)                                            (m; summed penetration depth)
-
-Training distribution (`sample_requests`, drawn through a `RequestPool`):
-
-- poses j uniform inside the joint limits (36-76 % of them already self-collide on the shipped hands);
-- 75 % *reachable* requests: dp = FK(j + dj_true) - FK(j) with dj_true = s * U[-m, m]^C (m = 0.025 rad, the per-step
-  joint bound; j + dj_true clipped to the limits) and a per-sample scale s ~ U[0, 1], so small and zero requests are
-  covered; they come in mirrored pairs (j -> j + dj_true and back), which halves their FK cost;
-- 25 % *policy-like* requests: dp = s * U[-5 mm, 5 mm] per coordinate of every key point independently (the policy's
-  per-step bound), mostly unreachable; their L_point is weighted 0.1 (`policy_weight`): at weight 1 their large,
-  irreducible misses dominated the gradient and left a 2.5x larger residual on reachable requests (Shadow, 3k
-  updates: 0.114 against 0.047 after the other changes), while the adapter's miss on them stays within 1 % of OB-IK's.
+The pieces live in their own modules: the losses in `crossgrasp.adaptation.losses`, the training requests (finger key
+points by FK, `sample_requests`, the `RequestPool`) in `crossgrasp.adaptation.requests`, the contact requests L_self is
+evaluated on in `crossgrasp.adaptation.contacts`. This module holds the recipe (`TrainSettings`), the loop
+(`train_adapter`) and its command line.
 
 L_self schedule and cost. `kin.self_collision` forward + backward costs 1-1.5 ms per sample on one core, and one
 L_self step (16 contact requests: their FK, an extra adapter forward/backward, L_self and an optimizer step) measured
@@ -24,7 +12,10 @@ average update of 9.1 ms (Shadow, batch 96, one thread): 50k Shadow updates took
 (7.9 min alone on the machine); the other hands 517-631 s with two trainings sharing the two cores
 (`checkpoints/adapters/README.md`). The predecessor's every-10 would give ~8.9 min alone and over 10 min whenever the
 machine is shared. Batches are drawn from a pool of 1536 requests of which 96 are replaced every 8 updates
-(`sample_reuse`): a no-grad FK costs ~1.5 ms whatever its size.
+(`sample_reuse`): a no-grad FK costs ~1.5 ms whatever its size. Policy-like requests' L_point is weighted 0.1
+(`policy_weight`): at weight 1 their large, irreducible misses dominated the gradient and left a 2.5x larger residual
+on reachable requests (Shadow, 3k updates: 0.114 against 0.047 after the other changes), while the adapter's miss on
+them stays within 1 % of OB-IK's.
 
 Where L_self is evaluated. Two measured problems with evaluating it, as literally stated, on random batch samples
 with one optimizer:
@@ -38,16 +29,18 @@ with one optimizer:
    (`self_collision_optimizer="separate"`, loss L_point + w L_self on those samples) so that the barrier's large
    gradients do not rescale the tracking steps. "shared" gives the paper-literal single-optimizer sum.
 
-What this achieves is measured in `benchmarks/bench_adaptation.py` and `checkpoints/adapters/README.md`: the adapter
-learns to stop on part of the contact bank but does not generalise to held-out contact requests; avoiding
-self-collision in the learned adapter needs far more contact data than this budget can search.
+What this achieves is measured in `benchmarks/bench_adaptation.py` and `checkpoints/adapters/README.md`: on requests
+whose start and exact target are both collision-free (what `crossgrasp.adaptation.evaluate` holds out) the adapter
+self-collides as rarely as the Jacobian adapter (<= 0.3 %); on contact requests it learns to stop on part of the bank
+but does not generalise to held-out ones, which would need far more contact data than this budget can search.
 
 Resumable: with `checkpoint=path`, the model, both optimizer states, the request pool, the contact bank, the step,
 the RNG state, history and settings are written atomically every `checkpoint_every_s` seconds and at the end; with
 `resume=True` an existing file is continued from its step (an interrupted run therefore ends at the same step count
 and, everything random being restored, with the same weights as an uninterrupted one).
 
-Command line: ``python -m crossgrasp.adaptation.train --hand shadow`` (see `build_parser`).
+Command line: ``python -m crossgrasp.adaptation.train --hand shadow`` (see `build_parser`), or ``crossgrasp transfer``
+with a recipe of `recipes/transfer/`.
 
 Example:
     >>> from crossgrasp.hands import load_hand
@@ -78,320 +71,32 @@ from crossgrasp.adaptation.checkpoint import (
     checkpoint_payload,
     read_checkpoint,
 )
+from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests, find_contact_starts
 from crossgrasp.adaptation.learned import LearnedAdapter
+from crossgrasp.adaptation.losses import point_error, point_loss, self_collision_loss
+from crossgrasp.adaptation.requests import FingerKeyPoints, RequestPool, Requests, cat_requests, sample_requests
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
 
+# the names moved to requests / contacts / losses stay importable from here
 __all__ = [
+    "COLLISION_THRESHOLD",
     "FingerKeyPoints",
+    "RequestPool",
     "Requests",
     "TrainSettings",
+    "adapter_meta",
+    "build_parser",
+    "cat_requests",
+    "contact_requests",
+    "find_contact_starts",
+    "main",
     "point_error",
     "sample_requests",
     "train_adapter",
 ]
 
 logger = logging.getLogger(__name__)
-
-
-class FingerKeyPoints(nn.Module):
-    """The 2K finger key points (B, 2K, 3) in the hand frame from (B, C) actuated joints, fast and differentiable.
-
-    The same numbers as `kin.key_points(q)[:, 1:]` (to float rounding) from one `Chain.forward_kinematics_tensor` pass,
-    whose backward is pytorch_kinematics' analytical Jacobian: about 1.6x faster than `key_points` forward + backward
-    at batch 256, which is most of an adapter update.
-
-    Example:
-        >>> from crossgrasp.hands import HandKinematics, load_hand
-        >>> kin = HandKinematics(load_hand("allegro"), num_surface_points=500)
-        >>> FingerKeyPoints(kin)(kin.rest_pose().unsqueeze(0)).shape
-        torch.Size([1, 8, 3])
-    """
-
-    def __init__(self, kin: HandKinematics) -> None:
-        super().__init__()
-        self.kin = kin
-        frames = [kin.chain.frame_to_idx[kin.link_names[i]] for i in kin.kp_link.tolist()]
-        self.register_buffer("frames", torch.tensor(frames, dtype=torch.long), persistent=False)
-
-    def forward(self, q: torch.Tensor) -> torch.Tensor:
-        """(B, C) -> (B, 2K, 3)."""
-        kin = self.kin
-        q = q.unsqueeze(0) if q.dim() == 1 else q
-        T = kin.chain.forward_kinematics_tensor(kin.full_joints(q.to(kin.coupling.dtype)))[self.frames]  # (2K, B, 4, 4)
-        p = (T[..., :3, :3] * kin.kp_offset[:, None, None, :]).sum(-1) + T[..., :3, 3]
-        R, t = kin.root_in_hand[:3, :3], kin.root_in_hand[:3, 3]
-        return (p @ R.T + t).transpose(0, 1)
-
-
-@dataclass
-class Requests:
-    """A batch of adapter inputs.
-
-    Attributes:
-        qpos: (B, C) joint angles.
-        key_points: (B, 2K+1, 3) current key points, p_0 first.
-        displacement: (B, K, 2, 3) requested displacements.
-        reachable: (B,) bool, True where dp = FK(j + dj_true) - FK(j).
-        dq_true: (B, C) the joint change that achieves a reachable request exactly (zeros elsewhere).
-    """
-
-    qpos: torch.Tensor
-    key_points: torch.Tensor
-    displacement: torch.Tensor
-    reachable: torch.Tensor
-    dq_true: torch.Tensor
-
-    def __len__(self) -> int:
-        return self.qpos.shape[0]
-
-    def head(self, n: int) -> Requests:
-        """The first `n` samples."""
-        return Requests(*(getattr(self, f.name)[:n] for f in fields(self)))
-
-
-@torch.no_grad()
-def sample_requests(
-    kin: HandKinematics,
-    batch: int,
-    generator: torch.Generator,
-    *,
-    reachable_fraction: float = 0.75,
-    max_joint: float = 0.025,
-    max_keypoint: float = 0.005,
-    scale: str = "uniform",
-    paired: bool = True,
-    qpos: torch.Tensor | None = None,
-    fk: FingerKeyPoints | None = None,
-) -> Requests:
-    """Draw `batch` adapter inputs from the training distribution (module docstring).
-
-    The first round(B x `reachable_fraction`) samples are reachable requests, the rest policy-like. With `paired`,
-    reachable requests come in mirrored pairs: for a pose a and b = a + dj_true (clipped to the limits), sample i asks
-    at a for FK(b) - FK(a) and sample i + n/2 at b for FK(a) - FK(b) (joint change -dj_true), so each needs one FK
-    instead of two: the whole batch costs one no-grad FK of B poses.
-
-    Args:
-        kin: the hand.
-        batch: B.
-        generator: the torch generator every draw uses.
-        reachable_fraction: fraction of reachable requests (the rest are policy-like).
-        max_joint: m, the bound on dj_true per joint (rad).
-        max_keypoint: the bound on a policy-like displacement coordinate (m).
-        scale: "uniform" (per-sample s ~ U[0, 1] on the request size) or "full" (s = 1: full-size requests).
-        paired: mirrored reachable pairs (see above); False draws every reachable pose independently.
-        qpos: (B, C) poses to use instead of uniform ones inside the limits (implies `paired=False`).
-        fk: a `FingerKeyPoints(kin)` to reuse.
-    """
-    if not 0.0 <= reachable_fraction <= 1.0:
-        raise ValueError(f"reachable_fraction must be in [0, 1], got {reachable_fraction}")
-    if scale not in ("uniform", "full"):
-        raise ValueError(f"scale must be 'uniform' or 'full', got {scale!r}")
-    fk = fk or FingerKeyPoints(kin)
-    C, K, dtype = kin.spec.dof, kin.spec.num_fingers, kin.lower.dtype
-    lower, upper = kin.lower, kin.upper
-    if qpos is not None:
-        if tuple(qpos.shape) != (batch, C):
-            raise ValueError(f"qpos must have shape ({batch}, {C}), got {tuple(qpos.shape)}")
-        paired = False
-    n_reach = round(batch * reachable_fraction)
-    n_pair = n_reach // 2 if paired else 0  # mirrored pairs; an odd one out is drawn unpaired
-    n_solo = n_reach - 2 * n_pair
-    n_pol = batch - n_reach
-    if qpos is None:
-        base = kin.random_pose(n_pair + n_solo + n_pol, generator)
-    s = torch.rand(batch, 1, generator=generator, dtype=dtype) if scale == "uniform" else torch.ones(batch, 1)
-    step = s[: n_pair + n_solo] * (2 * torch.rand(n_pair + n_solo, C, generator=generator, dtype=dtype) - 1)
-    step = step * max_joint
-    if qpos is None:
-        a = base[: n_pair + n_solo]
-        q_pol = base[n_pair + n_solo :]
-    else:
-        a, q_pol = qpos[:n_reach].to(dtype), qpos[n_reach:].to(dtype)
-    b = torch.minimum(torch.maximum(a + step, lower), upper)
-    # rows: pair starts a, pair ends b, solo starts, policy-like poses, then solo ends (FK'd but not samples)
-    q = torch.cat([a[:n_pair], b[:n_pair], a[n_pair:], q_pol])
-    p = fk(torch.cat([q, b[n_pair:]]))
-    p_now, p_solo_end = p[:batch], p[batch:]
-    dq_true = torch.zeros(batch, C, dtype=dtype)
-    dq_true[:n_pair] = b[:n_pair] - a[:n_pair]
-    dq_true[n_pair : 2 * n_pair] = a[:n_pair] - b[:n_pair]
-    dq_true[2 * n_pair : n_reach] = b[n_pair:] - a[n_pair:]
-    disp = torch.empty(batch, 2 * K, 3, dtype=dtype)
-    disp[:n_pair] = p_now[n_pair : 2 * n_pair] - p_now[:n_pair]
-    disp[n_pair : 2 * n_pair] = -disp[:n_pair]
-    disp[2 * n_pair : n_reach] = p_solo_end - p_now[2 * n_pair : n_reach]
-    u = 2 * torch.rand(n_pol, 2 * K, 3, generator=generator, dtype=dtype) - 1
-    disp[n_reach:] = s[n_reach:, :, None] * u * max_keypoint
-    key_points = torch.cat([torch.zeros(batch, 1, 3, dtype=dtype), p_now], dim=1)
-    reachable = torch.arange(batch) < n_reach
-    return Requests(q, key_points, disp.reshape(batch, K, 2, 3), reachable, dq_true)
-
-
-class RequestPool:
-    """A ring buffer of training requests, partly refreshed every few draws, that batches are drawn from at random.
-
-    Drawing a fresh batch costs a no-grad FK of B poses, about 1.5 ms on one core whatever B up to a few hundred (the
-    cost is per-call overhead), an eighth of an update. Replacing `refresh` = B requests every `refresh_every` = r
-    draws uses each request r times on average and divides that cost by r; every draw is still an independent
-    uniform pick from the pool.
-
-    Args:
-        kin, fk: the hand and its `FingerKeyPoints`.
-        size: requests held.
-        refresh: requests replaced (oldest first) ...
-        refresh_every: ... before every this many draws.
-        generator: the torch generator (fills, refreshes and draws).
-        state: a `state_dict()` to start from instead of a fresh fill (resuming: the restored generator is then not
-            consumed by a fill).
-        **sample_kwargs: `sample_requests` arguments (reachable_fraction, max_joint, max_keypoint).
-    """
-
-    def __init__(
-        self,
-        kin: HandKinematics,
-        fk: FingerKeyPoints,
-        size: int,
-        refresh: int,
-        generator: torch.Generator,
-        *,
-        refresh_every: int = 1,
-        state: dict | None = None,
-        **sample_kwargs: Any,
-    ) -> None:
-        if refresh_every < 1:
-            raise ValueError(f"refresh_every must be >= 1, got {refresh_every}")
-        if not 1 <= refresh <= size:
-            raise ValueError(f"need 1 <= refresh <= size, got refresh={refresh}, size={size}")
-        self.kin, self.fk, self.size, self.refresh, self.gen = kin, fk, int(size), int(refresh), generator
-        self.kwargs, self.refresh_every = sample_kwargs, int(refresh_every)
-        self.next = self.draws = 0
-        if state is None:
-            self.data = sample_requests(kin, self.size, generator, fk=fk, **sample_kwargs)
-        else:
-            self.load_state_dict(state)
-
-    def draw(self, batch: int) -> Requests:
-        """Every `refresh_every`-th call refresh `refresh` requests; draw `batch` uniformly (with replacement)."""
-        if self.draws % self.refresh_every == 0:
-            new = sample_requests(self.kin, self.refresh, self.gen, fk=self.fk, **self.kwargs)
-            idx = (self.next + torch.arange(self.refresh)) % self.size
-            for f in fields(Requests):
-                getattr(self.data, f.name)[idx] = getattr(new, f.name)
-            self.next = int((self.next + self.refresh) % self.size)
-        self.draws += 1
-        pick = torch.randint(self.size, (batch,), generator=self.gen)
-        return Requests(*(getattr(self.data, f.name)[pick] for f in fields(Requests)))
-
-    def state_dict(self) -> dict:
-        """Plain tensors and ints (for a training checkpoint)."""
-        return {
-            "next": self.next,
-            "draws": self.draws,
-            **{f.name: getattr(self.data, f.name).clone() for f in fields(Requests)},
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore a `state_dict()`; its pool must have this pool's size and the hand's C and K."""
-        C, K = self.kin.spec.dof, self.kin.spec.num_fingers
-        n = self.size
-        want = {"qpos": (n, C), "key_points": (n, 2 * K + 1, 3), "displacement": (n, K, 2, 3), "reachable": (n,)}
-        want["dq_true"] = (n, C)
-        for name, shape in want.items():
-            found = tuple(state[name].shape) if torch.is_tensor(state.get(name)) else None
-            if found != shape:
-                raise CheckpointError(
-                    f"request pool field {name!r}: saved shape {found}, expected {shape} (pool size or hand changed)"
-                )
-        self.data = Requests(*(state[f.name].clone() for f in fields(Requests)))
-        self.next, self.draws = int(state["next"]), int(state["draws"])
-
-
-COLLISION_THRESHOLD = 1e-4  # m of summed penetration depth: above it a configuration counts as self-colliding
-
-
-@torch.no_grad()
-def find_contact_starts(
-    kin: HandKinematics,
-    count: int,
-    generator: torch.Generator,
-    *,
-    max_joint: float = 0.025,
-    chunk: int = 512,
-    max_candidates: int = 200_000,
-    threshold: float = COLLISION_THRESHOLD,
-    progress: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """Search (j, dj_true) with a collision-free start, L_self(j) <= threshold, whose exact joint change penetrates,
-    L_self(j + dj_true) > threshold (j uniform in the limits, dj_true ~ U[-m, m]^C clipped to the limits).
-
-    These are the requests where L_self has a gradient and disagrees with L_point: 1.3-1.9 % of uniform candidates on
-    the shipped hands, so a search costs about 40-90 ms per case on one core (two no-grad L_self evaluations per free
-    candidate).
-
-    Returns:
-        (N, C) starts, (N, C) joint changes (N = count unless `max_candidates` ran out first), and the candidates tried.
-    """
-    starts, steps, tried = [], [], 0
-    bar = tqdm(total=count, desc=f"contact search {kin.spec.name}", disable=not progress)
-    found = 0
-    while found < count and tried < max_candidates:
-        q = kin.random_pose(chunk, generator)
-        dq = (2 * torch.rand(q.shape, generator=generator, dtype=q.dtype) - 1) * max_joint
-        tried += chunk
-        free = kin.self_collision(q) <= threshold
-        q, dq = q[free], dq[free]
-        target = torch.minimum(torch.maximum(q + dq, kin.lower), kin.upper)
-        hit = kin.self_collision(target) > threshold
-        starts.append(q[hit])
-        steps.append((target - q)[hit])
-        found += int(hit.sum())
-        bar.update(min(int(hit.sum()), count - bar.n))
-    bar.close()
-    return torch.cat(starts)[:count], torch.cat(steps)[:count], tried
-
-
-@torch.no_grad()
-def contact_requests(
-    kin: HandKinematics,
-    fk: FingerKeyPoints,
-    starts: torch.Tensor,
-    steps: torch.Tensor,
-    batch: int,
-    generator: torch.Generator,
-    *,
-    max_joint: float = 0.025,
-    jitter: float = 0.25,
-    stretch: tuple[float, float] = (0.75, 1.25),
-    index: torch.Tensor | None = None,
-) -> Requests:
-    """Draw `batch` reachable requests from a contact bank (`find_contact_starts`), augmented: the start moved by up to
-    `jitter` x m per joint, the joint change scaled by U[stretch] (both clipped to the box and the limits). `index`
-    (batch,) picks the cases instead of a uniform draw (with `jitter=0, stretch=(1, 1)`: the bank itself, in order)."""
-    i = torch.randint(len(starts), (batch,), generator=generator) if index is None else index
-    C, dtype = starts.shape[1], starts.dtype
-    q = starts[i] + jitter * max_joint * (2 * torch.rand(batch, C, generator=generator, dtype=dtype) - 1)
-    q = torch.minimum(torch.maximum(q, kin.lower), kin.upper)
-    lo, hi = stretch
-    alpha = lo + (hi - lo) * torch.rand(batch, 1, generator=generator, dtype=dtype)
-    target = torch.minimum(torch.maximum(q + (alpha * steps[i]).clamp(-max_joint, max_joint), kin.lower), kin.upper)
-    p = fk(torch.cat([q, target]))
-    K = kin.spec.num_fingers
-    key_points = torch.cat([torch.zeros(batch, 1, 3, dtype=dtype), p[:batch]], dim=1)
-    disp = (p[batch:] - p[:batch]).reshape(batch, K, 2, 3)
-    return Requests(q, key_points, disp, torch.ones(batch, dtype=torch.bool), target - q)
-
-
-def cat_requests(a: Requests, b: Requests) -> Requests:
-    """Two request batches, one after the other."""
-    return Requests(*(torch.cat([getattr(a, f.name), getattr(b, f.name)]) for f in fields(Requests)))
-
-
-def point_error(fk: FingerKeyPoints, req: Requests, dq: torch.Tensor) -> torch.Tensor:
-    """(B, 2K, 3) FK(j + dq) - p - dp, the per key point miss of a joint change `dq` (B, C)."""
-    B = len(req)
-    target = req.key_points[:, 1:] + req.displacement.reshape(B, -1, 3)
-    return fk(req.qpos + dq) - target
 
 
 @dataclass
@@ -600,17 +305,14 @@ def train_adapter(
             req = cat_requests(req, contact_requests(kin, fk, bank[0], bank[1], n, gen, max_joint=cfg.max_joint))
         dq = adapter(req.qpos, req.key_points, req.displacement)
         miss = point_error(fk, req, dq)
-        per_sample = 0.5 * miss.square().sum((1, 2))
-        if cfg.policy_weight != 1.0:
-            per_sample = per_sample * torch.where(req.reachable, 1.0, cfg.policy_weight)
-        L_point = per_sample.mean()
+        L_point = point_loss(fk, req, dq, policy_weight=cfg.policy_weight, miss=miss)
         for group in opt.param_groups:
             group["lr"] = cfg.lr_at(step)
         opt.zero_grad(set_to_none=True)
         # the losses are in m^2 (~1e-6) and m: scale them to O(1) gradients for the clip (Adam is scale-invariant)
         unit = cfg.max_keypoint**2
         if with_self and not separate:
-            L_self = kin.self_collision(req.qpos[-n:] + dq[-n:]).mean()
+            L_self = self_collision_loss(kin, req.qpos[-n:], dq[-n:])
             window["self"].append(float(L_self.detach()))
             ((L_point + cfg.self_collision_weight * L_self) / unit).backward()
         else:
@@ -621,8 +323,8 @@ def train_adapter(
         if with_self and separate:  # its own Adam state: the barrier's large gradients do not scale the tracking steps
             creq = contact_requests(kin, fk, bank[0], bank[1], cfg.self_collision_batch, gen, max_joint=cfg.max_joint)
             cdq = adapter(creq.qpos, creq.key_points, creq.displacement)
-            cL_point = 0.5 * point_error(fk, creq, cdq).square().sum((1, 2)).mean()
-            L_self = kin.self_collision(creq.qpos + cdq).mean()
+            cL_point = point_loss(fk, creq, cdq)
+            L_self = self_collision_loss(kin, creq.qpos, cdq)
             window["self"].append(float(L_self.detach()))
             for group in opt_self.param_groups:
                 group["lr"] = cfg.lr_at(step)
@@ -710,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or os.path.join("checkpoints", "adapters", f"{spec.name}.pt")
     ckpt = args.checkpoint or os.path.join("runs", "adapters", f"{spec.name}.train.pt")
     wall = time.perf_counter()
-    adapter, history = train_adapter(
+    adapter, _ = train_adapter(
         spec,
         updates=args.updates,
         seed=args.seed,
@@ -720,22 +422,30 @@ def main(argv: list[str] | None = None) -> int:
         progress=not args.quiet,
         **recipe,
     )
-    payload = read_checkpoint(ckpt)
+    meta = adapter_meta(ckpt, this_run_wall_seconds=time.perf_counter() - wall, threads=args.threads)
+    save_adapter(out, adapter, meta)
+    logger.info("wrote %s (%d updates, %.0f s of training)", out, meta["updates"], meta["train_seconds"])
+    return 0
+
+
+def adapter_meta(checkpoint: str | os.PathLike, **extra: Any) -> dict[str, Any]:
+    """The meta data an adapter file records, from its training checkpoint: hand, updates, train_seconds,
+    contact_bank (the search's found / candidates / seconds), settings (every `TrainSettings` field), final (the last
+    history entry) and the torch version, plus `extra` (e.g. threads, the recipe path)."""
+    payload = read_checkpoint(checkpoint)
+    if "train" not in payload:
+        raise CheckpointError(f"{checkpoint} is an adapter checkpoint without training state; expected a training one")
     train = payload["train"]
-    meta = {
-        "hand": spec.name,
-        "updates": train["step"],
-        "train_seconds": train["elapsed_s"],
+    return {
+        "hand": payload["config"]["hand_name"],
+        "updates": int(train["step"]),
+        "train_seconds": float(train["elapsed_s"]),
         "contact_bank": (train.get("contact_bank") or {}).get("info", {}),
-        "this_run_wall_seconds": time.perf_counter() - wall,
-        "threads": args.threads,
         "torch": torch.__version__,
         "settings": train["settings"],
-        "final": {k: v[-1] for k, v in history.items() if v},
+        "final": {k: v[-1] for k, v in train["history"].items() if v},
+        **extra,
     }
-    save_adapter(out, adapter, meta)
-    logger.info("wrote %s (%d updates, %.0f s of training)", out, train["step"], train["elapsed_s"])
-    return 0
 
 
 if __name__ == "__main__":

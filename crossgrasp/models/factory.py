@@ -161,32 +161,31 @@ def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None) -> f
     return float(-len(high) + torch.log(high).sum())
 
 
-def make_policy_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
-    """The bare policy network of `config.variant`: (s_key, ibs) (or (qpos, s_key, ibs)) -> (loc, scale)."""
+def _network(role: str, hand: str | HandSpec, config: ModelConfig | None) -> nn.Module:
+    """The bare network of `role` ("policy" or "critic") for `config.variant`: one table for both factories."""
+    from crossgrasp.models.critic import CrossHandCritic
     from crossgrasp.models.policy import CrossHandPolicy
-    from crossgrasp.models.variants import ConcatPolicy, SinglePolicy
+    from crossgrasp.models.variants import ConcatCritic, ConcatPolicy, SingleCritic, SinglePolicy
 
     cfg, spec = config or ModelConfig(), _spec(hand)
     _check_fingers(spec, cfg)
-    if cfg.variant == "transformer":
-        return CrossHandPolicy(cfg)
-    if cfg.variant == "concat":
-        return ConcatPolicy(cfg)
-    return SinglePolicy(spec.dof, cfg)
+    classes = {
+        "transformer": (CrossHandPolicy, CrossHandCritic),
+        "concat": (ConcatPolicy, ConcatCritic),
+        "single": (SinglePolicy, SingleCritic),
+    }
+    cls = classes[cfg.variant][0 if role == "policy" else 1]
+    return cls(spec.dof, cfg) if cfg.variant == "single" else cls(cfg)
+
+
+def make_policy_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
+    """The bare policy network of `config.variant`: (s_key, ibs) (or (qpos, s_key, ibs)) -> (loc, scale)."""
+    return _network("policy", hand, config)
 
 
 def make_critic_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
     """The bare critic network of `config.variant`: (..., action) -> (B, 1)."""
-    from crossgrasp.models.critic import CrossHandCritic
-    from crossgrasp.models.variants import ConcatCritic, SingleCritic
-
-    cfg, spec = config or ModelConfig(), _spec(hand)
-    _check_fingers(spec, cfg)
-    if cfg.variant == "transformer":
-        return CrossHandCritic(cfg)
-    if cfg.variant == "concat":
-        return ConcatCritic(cfg)
-    return SingleCritic(spec.dof, cfg)
+    return _network("critic", hand, config)
 
 
 def _check_fingers(spec: HandSpec, cfg: ModelConfig) -> None:
