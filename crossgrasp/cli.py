@@ -6,6 +6,9 @@ crossgrasp hands check PATH.yaml           validate a user's hand (exit 0 valid,
 crossgrasp hands gallery [--out PNG]       all shipped hands in one picture
 crossgrasp ibs show [--hand H] [--object NAME] [--out PNG]   a hand, an object and their IBS coloured by component
 crossgrasp transfer --hand NAME|YAML [--recipe YAML] [--updates N]   a new hand's adapter (policy frozen)
+crossgrasp synth --hand NAME --objects SET [--recipe YAML] [--limit N] [--workers N]   validated grasps into a store
+crossgrasp demos record --hand NAME [--store DIR] [--episodes N] [--out DIR]   demo buffer + the expert's success rate
+crossgrasp demos gif --hand NAME [--store DIR] [--object NAME] [--out GIF]     a GIF of one demonstration
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
 """
 
@@ -71,6 +74,35 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", type=Path, default=None, help="override the recipe's output folder")
     tr.add_argument("--threads", type=int, default=1, help="torch intra-op threads (the recipes were timed with 1)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sy = verbs.add_parser("synth", help="synthesise and validate static grasps of a hand into a grasp store")
+    sy.add_argument("--hand", default=None, help="a hand name or YAML path (default: the recipe's)")
+    sy.add_argument("--objects", default=None, help="an object set name (default: the recipe's)")
+    sy.add_argument("--recipe", type=Path, default=None, help="default: recipes/synth/<hand>.yaml or default.yaml")
+    sy.add_argument("--limit", type=int, default=None, help="only the first N objects of the set")
+    sy.add_argument("--workers", type=int, default=None, help="worker processes (default: the recipe's)")
+    sy.add_argument("--out", type=Path, default=None, help="the store's root folder (default: the recipe's)")
+    sy.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    dm = verbs.add_parser("demos", help="interpolated demonstrations from a grasp store")
+    dv = dm.add_subparsers(dest="action", required=True)
+    for name, helptext in (("record", "record demos into a replay buffer; print the expert's success rate"),
+                           ("gif", "a GIF of one demonstration episode")):  # fmt: skip
+        p = dv.add_parser(name, help=helptext)
+        p.add_argument("--hand", default="shadow", help="a hand name or YAML path")
+        p.add_argument("--store", type=Path, default=Path("data/grasps"), help="the grasp store's root")
+        p.add_argument("--objects", default="train", help="the object set the grasps are of")
+        p.add_argument("--ibs-v", type=int, default=10, help="IBS grid resolution of the recorded observations")
+        p.add_argument("--ibs-points", type=int, default=512, help="IBS points of the recorded observations")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rec = dv.choices["record"]
+    rec.add_argument("--episodes", type=int, default=None, help="at most this many episodes")
+    rec.add_argument("--per-object", type=int, default=20, help="at most this many grasps per object")
+    rec.add_argument("--out", type=Path, default=None, help="default: runs/demos/<hand>")
+    gif = dv.choices["gif"]
+    gif.add_argument("--object", default=None, help="an object with grasps (default: the first in the store)")
+    gif.add_argument("--grasp", type=int, default=0, help="which of its grasps")
+    gif.add_argument("--out", type=Path, default=None, help="default: runs/demos/<hand>.gif")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -287,6 +319,129 @@ def _transfer(args) -> int:
     return 0
 
 
+def _synth(args) -> int:
+    import json
+
+    from crossgrasp.demos.pipeline import synthesize_objects
+    from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
+    from crossgrasp.demos.store import GraspStore
+
+    try:
+        recipe = load_synth_recipe(args.recipe, hand=args.hand)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}")
+        return 2
+    hand = args.hand or recipe.hand
+    objects_name = args.objects or recipe.objects
+    from crossgrasp.hands import load_hand
+
+    spec = load_hand(hand)
+    objects = recipe_objects(recipe, set_name=objects_name, limit=args.limit)
+    out = args.out or recipe.out
+    store = GraspStore(out, spec.name)
+    workers = args.workers if args.workers is not None else recipe.workers
+    print(
+        f"synth {spec.name} on {objects_name} ({len(objects)} objects, {len(store.done())} already in {store.folder}); "
+        f"recipe {recipe.path}, {workers} worker(s)"
+    )
+    stats = synthesize_objects(spec, objects, store, recipe.options, workers=workers, progress=not args.no_progress)
+    summary = store.summary()
+    print(
+        f"this run: {stats['objects_done']} objects, {stats['grasps']} grasps kept of {stats['validated']} validated "
+        f"({stats['proposed']} proposed) in {stats['seconds']:.0f} s = {stats['grasps_per_minute']:.0f} grasps/min"
+    )
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _demos(args) -> int:
+    import json
+
+    from crossgrasp.demos.record import RecordConfig, record_demos
+    from crossgrasp.demos.store import GraspStore
+    from crossgrasp.geometry.ibs import IBSConfig
+    from crossgrasp.hands import load_hand
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.objects.cache import atomic_write_bytes
+
+    spec = load_hand(args.hand)
+    store = GraspStore(args.store, spec.name)
+    have = [n for n in store.done() if len(store.load(n))]
+    if not have:
+        print(f"error: no grasps of {spec.name} in {store.folder}; make some with: crossgrasp synth --hand {spec.name}")
+        return 2
+    objects = load_object_set(args.objects)
+    missing = [n for n in have if n not in objects]
+    if missing:
+        print(f"error: {len(missing)} objects of the store are not in set {args.objects!r} (e.g. {missing[0]})")
+        return 2
+    ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_points)
+    if args.action == "gif":
+        from crossgrasp.viz.episode import CameraConfig, render_rgb, save_gif
+
+        name = args.object or have[0]
+        if name not in have:
+            print(f"error: no grasps of {spec.name} on {name!r} in {store.folder}; objects with grasps: {have[:5]}...")
+            return 2
+        store_one = _OneGrasp(store, name, args.grasp)
+        cam = CameraConfig.orbit(distance=0.55, elevation_deg=30.0, azimuth_deg=-60.0, width=320, height=240)
+        frames = []
+        _, stats = record_demos(
+            spec, store_one, objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs),
+            on_step=lambda env: frames.append(render_rgb(env.base_env.world.client, cam)),
+        )  # fmt: skip
+        frames += [frames[-1]] * 10  # hold the last frame (the lifted object) for half a second
+        out = save_gif(frames[::2], args.out or Path("runs/demos") / f"{spec.name}.gif", fps=15)
+        verdict = "lifted it" if stats["successes"] else "did not lift it"
+        print(f"{out}: {spec.name} on {name}, grasp {args.grasp}: {stats['mean_steps']:.0f} steps, {verdict}")
+        return 0
+    from crossgrasp.demos.replay import DemoSeededReplay
+
+    cfg = RecordConfig(grasps_per_object=args.per_object, ibs=ibs)
+    trajectories, stats = record_demos(
+        spec, store, objects.subset(have), cfg, progress=not args.no_progress, max_episodes=args.episodes
+    )
+    out = args.out or Path("runs/demos") / spec.name
+    import torch
+
+    data = torch.cat([t.reshape(-1) for t in trajectories])
+    rb = DemoSeededReplay(env_capacity=1, demo_capacity=max(len(data), 1))
+    rb.extend_demos(data)
+    rb.save(out / "buffer")
+    from crossgrasp.demos.replay import transition_bytes
+
+    stats["transition_bytes"] = transition_bytes(data)
+    atomic_write_bytes(out / "expert.json", json.dumps(stats, indent=2).encode())
+    print(
+        f"{stats['episodes']} demonstrations of {spec.name} on {stats['objects']} objects: expert success "
+        f"{100 * stats['success_rate']:.1f}% ({stats['successes']}), {stats['steps']} transitions "
+        f"({stats['transition_bytes'] / 1024:.1f} KiB each) in {out / 'buffer'}; stats {out / 'expert.json'}"
+    )
+    return 0
+
+
+class _OneGrasp:
+    """A read-only view of one grasp of a store (for `crossgrasp demos gif`)."""
+
+    def __init__(self, store, name: str, index: int) -> None:
+        self._g, self._name = store.load(name), name
+        if not 0 <= index < len(self._g):
+            raise SystemExit(f"error: {name} has {len(self._g)} grasps; --grasp must be in [0, {len(self._g) - 1}]")
+        self._i = index
+
+    def done(self) -> list[str]:
+        return [self._name]
+
+    def load(self, name: str):
+        import dataclasses
+
+        g, i = self._g, self._i
+        return dataclasses.replace(
+            g, hand_pose=g.hand_pose[i : i + 1], q=g.q[i : i + 1], q_closed=g.q_closed[i : i + 1],
+            q1=g.q1[i : i + 1], rise=g.rise[i : i + 1],
+        )  # fmt: skip
+
+
 def _demo(out: Path) -> int:
     from crossgrasp.hands import HandKinematics, list_hands, load_hand
 
@@ -361,6 +516,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.verb == "transfer":
         return _transfer(args)
+    if args.verb == "synth":
+        return _synth(args)
+    if args.verb == "demos":
+        return _demos(args)
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

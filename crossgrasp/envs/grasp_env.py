@@ -35,11 +35,11 @@ from torchrl.envs import EnvBase
 from crossgrasp import keys
 from crossgrasp.envs.poses import initial_pose, test_poses
 from crossgrasp.envs.specs import done_spec
-from crossgrasp.geometry.q1 import generalized_q1
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
 from crossgrasp.objects import ObjectSet, load_object_set
 from crossgrasp.sim.camera import CameraConfig, render_depth
+from crossgrasp.sim.quality import closed_hand_q1
 from crossgrasp.sim.world import GraspWorld, SimConfig
 
 __all__ = ["EnvConfig", "GraspEnv"]
@@ -140,7 +140,6 @@ class GraspEnv(EnvBase):
         self._surface_link = self.kin.surface_link.numpy()
         self._surface_comp = self.kin.surface_component.numpy()
         self._inner = self.kin.surface_side.numpy() > 0
-        self._contact_index = self.kin.contact_index.numpy()
         self._closing = self.kin.closing_directions(self.kin.rest_pose()).numpy()
         self._table = self._table_grid()
         self._scene_is_object = torch.zeros(self.cfg.object_points + len(self._table), dtype=torch.bool)
@@ -201,6 +200,26 @@ class GraspEnv(EnvBase):
         xx, yy = np.meshgrid(g, g, indexing="ij")
         return np.stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)], axis=1)
 
+    def queue_episode(self, object_name: str, hand_in_object: np.ndarray, q: np.ndarray) -> None:
+        """Make the next reset start on `object_name` with the hand at a given pose (for demonstrations).
+
+        Args:
+            object_name: an object of the env's set.
+            hand_in_object: (4, 4) the hand frame's pose in the settled object's frame.
+            q: (C,) initial joint angles (clipped into the limits).
+
+        The queued episode is used once, by the next reset; training and test episodes follow as before.
+        """
+        if object_name not in self.objects:
+            raise ValueError(f"object {object_name!r} is not in the env's set {self.objects.name!r}")
+        T = np.asarray(hand_in_object, dtype=np.float64)
+        q = np.asarray(q, dtype=np.float64)
+        if T.shape != (4, 4) or q.shape != (self.spec.dof,):
+            raise ValueError(f"expected a (4, 4) hand pose and ({self.spec.dof},) joints, got {T.shape} and {q.shape}")
+        if not (np.all(np.isfinite(T)) and np.all(np.isfinite(q))):
+            raise ValueError("queue_episode: the hand pose or the joints have non-finite entries")
+        self._queued = (object_name, T, np.clip(q, self.spec.lower, self.spec.upper))
+
     def _choose_episode(self) -> tuple[str, np.ndarray, np.ndarray]:
         """(object name, hand frame pose (4, 4), initial joints (C,)) of the next episode."""
         names = self.objects.names
@@ -220,13 +239,22 @@ class GraspEnv(EnvBase):
 
     # -- TorchRL API ----------------------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        name, pose_i, q0 = self._choose_episode()
-        self._episode += 1
+        queued, self._queued = getattr(self, "_queued", None), None
+        if queued is not None:
+            name, hand_in_object, q0 = queued
+            pose_i = -2
+        else:
+            name, pose_i, q0 = self._choose_episode()
+            self._episode += 1  # a queued episode does not advance the test split's order
         self._asset = self.objects.get(name)
         self._query = self._asset.query()
-        pos, _ = self.world.set_object(self._asset.urdf_path())
+        pos, quat = self.world.set_object(self._asset.urdf_path())
         centre = pos.copy()
-        if pose_i >= 0:
+        if pose_i == -2:
+            T_obj = np.eye(4)
+            T_obj[:3, :3], T_obj[:3, 3] = quat_to_matrix(quat), pos
+            T_hand = T_obj @ hand_in_object
+        elif pose_i >= 0:
             T_hand = test_poses(centre, self.cfg.radius, self._palm_centre)[pose_i]
         else:
             lo, hi = np.deg2rad(self.cfg.elevation_range_deg)
@@ -335,17 +363,7 @@ class GraspEnv(EnvBase):
 
     def _grasp_q1(self) -> float:
         """Generalized Q1 of the closed hand: its contact candidates against the exact object mesh."""
-        hand = self.world.hand
-        T = hand.link_poses(self.kin.link_names)
-        idx = self._contact_index
-        Tp = T[self._surface_link[idx]]
-        pts = np.einsum("nij,nj->ni", Tp[:, :3, :3], self._surface_local[idx]) + Tp[:, :3, 3]
-        obj_pos, obj_quat = self.world.object_pose()
-        R_obj = quat_to_matrix(obj_quat)
-        local = (pts - obj_pos) @ R_obj
-        d = self._query.signed_distance(local)
-        _, normals = self._query.closest(local)
-        return float(generalized_q1(local, -normals, d))
+        return closed_hand_q1(self.world, self.kin, self._query)
 
     def _pack(self, obs: dict, terms: np.ndarray, *, stopped, success, q1, lost, reward) -> TensorDictBase:
         f32 = torch.float32

@@ -48,6 +48,9 @@ class SimConfig:
         close_force: joint motor force while closing and squeezing (N m).
         lift_height: how far the hand is lifted (m); lift_time: in how long (s).
         hold_time: how long (s), at most, the lifted object is watched for before the verdict.
+        give_up_height: the lift ends early, as a failure, once the hand has risen this much (m) while the object has
+            risen less than `left_behind` (m): the fingers have let it go and it lies on the table (None: always lift
+            fully). Only failures end early; no verdict changes.
         success_rise: the object's centre of mass must rise at least this much (m).
         lift_force: the base constraint's force during the lift (N).
         lost_speed: an object faster than this (m/s) has blown up; lost_depth: one whose centre is this far below the
@@ -72,6 +75,8 @@ class SimConfig:
     lift_height: float = 0.6
     lift_time: float = 1.0
     hold_time: float = 2.0
+    give_up_height: float | None = 0.15
+    left_behind: float = 0.01
     success_rise: float = 0.2
     lift_force: float = 10000.0
     lost_speed: float = 5.0
@@ -271,6 +276,7 @@ class GraspWorld:
         hand.set_joint_targets(np.clip(q_closed + 0.05 * np.asarray(closing) * touched, spec.lower, spec.upper))
         start, quat = hand.root_pose()
         steps = int(cfg.lift_time / cfg.time_step)
+        check_every = max(1, steps // 20)
         for i in range(1, steps + 1):
             target = start + np.array([0.0, 0.0, cfg.lift_height * i / steps])
             c.changeConstraint(
@@ -278,6 +284,10 @@ class GraspWorld:
                 maxForce=cfg.lift_force,
             )  # fmt: skip
             c.stepSimulation()
+            if cfg.give_up_height is not None and i % check_every == 0:
+                rise = float(self.object_pose()[0][2] - z0)
+                if hand.root_pose()[0][2] - start[2] > cfg.give_up_height and rise < cfg.left_behind:
+                    return LiftResult(False, rise, int(np.sum(touched)), q_closed)
         for _ in range(int(cfg.hold_time / cfg.time_step)):
             c.stepSimulation()
             lin, _ = c.getBaseVelocity(self.object)

@@ -1,0 +1,141 @@
+"""Demo-seeded replay: a demonstration buffer beside the env buffer, sampled in proportion to their sizes.
+
+The predecessor kept demonstrations in their own buffer (50k transitions) beside the env's (100k) and drew each batch
+from both in proportion to how full they are. `DemoSeededReplay` does that with two TorchRL
+`TensorDictReplayBuffer`s: `extend` writes to the env buffer, `extend_demos` to the demo buffer, and `sample(B)` draws
+round(B * n_demo / (n_demo + n_env)) transitions from the demos and the rest from the env buffer. `save` writes both
+(TorchRL's `dumps`) into a temporary folder that replaces the target in one rename; `load` reads them back.
+`transition_bytes` measures a transition so that a recipe can state its memory budget.
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> rb = DemoSeededReplay(env_capacity=100, demo_capacity=50, seed=0)
+    >>> rb.extend_demos(TensorDict({"x": torch.ones(30, 2)}, [30]))
+    >>> rb.extend(TensorDict({"x": torch.zeros(10, 2)}, [10]))
+    >>> batch = rb.sample(40)
+    >>> int(batch["x"][:, 0].sum())  # 40 x 30 / 40 from the demos
+    30
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+
+__all__ = ["DemoSeededReplay", "make_buffer", "transition_bytes"]
+
+
+def make_buffer(capacity: int, *, memmap_dir: str | os.PathLike | None = None) -> TensorDictReplayBuffer:
+    """A uniform-sampling TensorDict buffer: in RAM (`LazyTensorStorage`) or memory-mapped under `memmap_dir`."""
+    if int(capacity) < 1:
+        raise ValueError(f"buffer capacity must be >= 1, got {capacity}")
+    storage = (
+        LazyTensorStorage(int(capacity))
+        if memmap_dir is None
+        else LazyMemmapStorage(int(capacity), scratch_dir=memmap_dir)
+    )
+    return TensorDictReplayBuffer(storage=storage)
+
+
+def transition_bytes(td: TensorDictBase) -> int:
+    """Bytes one transition of `td` (a batch or a single transition) takes in a tensor storage.
+
+    The ``index`` entry that sampling adds is not stored, so it is not counted.
+    """
+    n = td.batch_size.numel() if td.batch_dims else 1
+    td = td.exclude("index")
+    total = sum(t.numel() * t.element_size() for t in td.values(include_nested=True, leaves_only=True))
+    return int(total // max(n, 1))
+
+
+class DemoSeededReplay:
+    """An env buffer and a demo buffer, sampled together in proportion to their sizes.
+
+    Args:
+        env_capacity, demo_capacity: sizes (the predecessor: 100k and 50k).
+        seed: seeds the split of each batch between the buffers (the buffers' own sampling uses torch's RNG).
+        memmap_dir: when given, both storages are memory-mapped under it instead of held in RAM.
+    """
+
+    def __init__(self, env_capacity: int, demo_capacity: int, *, seed: int = 0, memmap_dir=None) -> None:
+        sub = (lambda name: None) if memmap_dir is None else (lambda name: Path(memmap_dir) / name)
+        self.env = make_buffer(env_capacity, memmap_dir=sub("env"))
+        self.demo = make_buffer(demo_capacity, memmap_dir=sub("demo"))
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def __len__(self) -> int:
+        return len(self.env) + len(self.demo)
+
+    def extend(self, data: TensorDictBase) -> None:
+        """Add env transitions."""
+        self.env.extend(data)
+
+    def extend_demos(self, data: TensorDictBase) -> None:
+        """Add demonstration transitions."""
+        self.demo.extend(data)
+
+    def demo_share(self) -> float:
+        """The share of each batch drawn from the demos now: n_demo / (n_demo + n_env)."""
+        n = len(self)
+        return len(self.demo) / n if n else 0.0
+
+    def sample(self, batch_size: int) -> TensorDictBase:
+        """A batch of `batch_size` transitions, round(batch_size x demo_share) of them demonstrations."""
+        if len(self) == 0:
+            raise RuntimeError("DemoSeededReplay.sample: both buffers are empty; add demos or env transitions first")
+        n_demo = round(batch_size * self.demo_share())
+        parts = []
+        if n_demo:
+            parts.append(self.demo.sample(n_demo))
+        if batch_size - n_demo:
+            parts.append(self.env.sample(batch_size - n_demo))
+        return torch.cat(parts) if len(parts) > 1 else parts[0]
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write both buffers under `path` (a folder), replacing an older copy in one rename."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp."))
+        try:
+            for name, rb in (("env", self.env), ("demo", self.demo)):
+                if len(rb):
+                    rb.dumps(tmp / name)
+            (tmp / "sizes.txt").write_text(f"env {len(self.env)}\ndemo {len(self.demo)}\n")
+            old = None
+            if path.exists():
+                old = path.with_name(f".{path.name}.old")
+                shutil.rmtree(old, ignore_errors=True)
+                os.replace(path, old)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+    def load(self, path: str | os.PathLike) -> None:
+        """Read buffers written by `save` (the capacities of this object must hold them)."""
+        path = Path(path)
+        sizes_file = path / "sizes.txt"
+        if not sizes_file.exists():
+            old = path.with_name(f".{path.name}.old")
+            hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
+            raise FileNotFoundError(f"{path} is not a saved DemoSeededReplay: {sizes_file} is missing{hint}")
+        sizes = dict(line.split() for line in sizes_file.read_text().split("\n") if line.strip())
+        for name, rb in (("env", self.env), ("demo", self.demo)):
+            n = int(sizes.get(name, 0))
+            if n > rb.storage.max_size:
+                raise ValueError(
+                    f"{path}: the saved {name} buffer holds {n} transitions, more than this buffer's {rb.storage.max_size}"
+                )
+            if n:
+                rb.loads(path / name)
+            if len(rb) != n:
+                raise ValueError(f"{path}: the {name} buffer read back {len(rb)} transitions, the file says {n}")

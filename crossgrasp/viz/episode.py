@@ -1,0 +1,72 @@
+"""Colour frames of a PyBullet scene and animated GIFs of episodes (TINY renderer: CPU, no display).
+
+Example:
+    >>> from crossgrasp.hands import load_hand
+    >>> from crossgrasp.sim.world import GraspWorld
+    >>> world = GraspWorld(load_hand("allegro"))
+    >>> render_rgb(world.client, CameraConfig(width=32, height=24)).shape
+    (24, 32, 3)
+    >>> world.close()
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
+
+__all__ = ["CameraConfig", "render_rgb", "save_gif", "save_png"]
+
+
+def render_rgb(client, config: CameraConfig) -> np.ndarray:
+    """(H, W, 3) uint8 colour image of the client's scene from the camera `config`."""
+    w, h = config.width, config.height
+    view = view_matrix(config.camera_to_world())
+    proj = projection_matrix(config.intrinsics(), w, h, config.near, config.far)
+    _, _, rgba, _, _ = client.getCameraImage(
+        w, h, viewMatrix=view, projectionMatrix=proj, renderer=client.ER_TINY_RENDERER, lightDirection=[1, -1, 2],
+        shadow=0,
+    )  # fmt: skip
+    return np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
+
+
+def _atomic_save(out: Path, save) -> Path:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
+    os.close(fd)
+    try:
+        save(tmp)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def save_gif(frames: Sequence[np.ndarray], out: str | Path, *, fps: float = 20.0) -> Path:
+    """Write (H, W, 3) uint8 frames as a looping GIF (atomically)."""
+    if not len(frames):
+        raise ValueError("save_gif: no frames")
+    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+
+    def save(path: str) -> None:
+        images[0].save(
+            path, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0,
+            optimize=True,
+        )  # fmt: skip
+
+    return _atomic_save(Path(out), save)
+
+
+def save_png(frame: np.ndarray, out: str | Path) -> Path:
+    """Write one (H, W, 3) uint8 frame as a PNG (atomically)."""
+    return _atomic_save(
+        Path(out), lambda path: Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(path, format="PNG")
+    )

@@ -1,0 +1,313 @@
+"""Grasp synthesis, validation, the grasp store, demonstrations and demo-seeded replay (crossgrasp.demos)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from crossgrasp.demos import GraspSynthesizer, ObjectSDF, SynthConfig
+from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
+from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
+from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
+from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
+from crossgrasp.demos.store import GraspStore, GraspStoreError, ObjectGrasps
+from crossgrasp.demos.synthesis import rotvec_matrix
+from crossgrasp.demos.validate import GraspValidator
+from crossgrasp.hands import HandKinematics, load_hand
+from crossgrasp.objects import load_object_set
+from crossgrasp.objects.procedural import box_mesh
+from crossgrasp.objects.query import MeshQuery
+from crossgrasp.sim.world import GraspWorld, SimConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# -- signed distance grid and rotations ------------------------------------------------------------------------------
+def test_sdf_matches_the_exact_mesh_and_its_gradient_is_the_normal():
+    q = MeshQuery(box_mesh((0.1, 0.06, 0.04)))
+    sdf = ObjectSDF.from_query(q, (-0.05, -0.03, -0.02), (0.05, 0.03, 0.02), cell=0.004, margin=0.03)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-0.07, -0.05, -0.04], [0.07, 0.05, 0.04], size=(2000, 3))
+    exact = q.signed_distance(pts)
+    grid = sdf(torch.tensor(pts, dtype=torch.float32)).numpy()
+    near = np.abs(exact) < 0.01
+    assert np.median(np.abs(grid - exact)[near]) < 5e-4
+    # outside the grid the field keeps growing with the distance to the grid box
+    far = sdf(torch.tensor([[0.5, 0.0, 0.0]]))
+    assert 0.4 < float(far) < 0.46
+    # the normal on a face of the box is the face's normal, and the field is differentiable in the points
+    p = torch.tensor([[0.06, 0.0, 0.0]], requires_grad=True)
+    n = sdf.normals(p.detach())
+    assert torch.allclose(n, torch.tensor([[1.0, 0.0, 0.0]]), atol=0.05)
+    sdf(p).sum().backward()
+    assert torch.allclose(p.grad, torch.tensor([[1.0, 0.0, 0.0]]), atol=0.05)
+
+
+def test_sdf_refuses_broken_grids():
+    with pytest.raises(ValueError, match="non-finite"):
+        ObjectSDF(np.full((3, 3, 3), np.nan), np.zeros(3), 0.01)
+    with pytest.raises(ValueError, match="3-D grid"):
+        ObjectSDF(np.zeros((3, 3)), np.zeros(3), 0.01)
+
+
+def test_rotvec_matrix_is_a_rotation_and_inverts_axis_angle():
+    from scipy.spatial.transform import Rotation
+
+    w = torch.randn(64, 3, generator=torch.Generator().manual_seed(0))
+    w = w / w.norm(dim=1, keepdim=True) * torch.rand(64, 1) * 3.0
+    R = rotvec_matrix(w)
+    assert torch.allclose(R @ R.transpose(1, 2), torch.eye(3).expand(64, 3, 3), atol=1e-5)
+    ref = torch.as_tensor(Rotation.from_rotvec(w.double().numpy()).as_matrix(), dtype=torch.float32)
+    assert torch.allclose(R, ref, atol=1e-5)
+    tiny = torch.tensor([[1e-6, -2e-6, 3e-6]])
+    assert torch.allclose(
+        rotvec_matrix(tiny),
+        torch.as_tensor(Rotation.from_rotvec(tiny.double().numpy()).as_matrix(), dtype=torch.float32),
+        atol=1e-7,
+    )
+    z = torch.zeros(1, 3, requires_grad=True)
+    rotvec_matrix(z).sum().backward()
+    assert torch.isfinite(z.grad).all()
+
+
+def test_synth_config_refuses_bad_values():
+    with pytest.raises(ValueError, match="batch"):
+        SynthConfig(batch=0)
+    with pytest.raises(ValueError, match="init_distance"):
+        SynthConfig(init_distance=(0.05, 0.01))
+
+
+# -- synthesis and validation ----------------------------------------------------------------------------------------
+def test_synthesis_on_a_simple_object_yields_a_grasp_that_passes_the_lift_test(tmp_path):
+    spec = load_hand("shadow")
+    objects = load_object_set("smoke").subset(["sphere_r30mm"])
+    store = GraspStore(tmp_path, "shadow")
+    opts = SynthOptions(synth=SynthConfig(batch=24), grasps_per_object=1, max_rounds=2, max_validate=12)
+    stats = synthesize_objects(spec, objects, store, opts)
+    assert stats["objects_done"] == 1 and stats["grasps"] >= 1
+    g = store.load("sphere_r30mm")
+    assert len(g) >= 1 and g.q1[0] >= 0.04 and g.rise[0] >= 0.2
+    assert g.meta["validated"] >= 1 and g.meta["proposed"] >= 24 and g.meta["code"]
+    # the stored grasp (in the object's frame) passes the lift test again when replayed on the settled object (in a
+    # fresh world, whose solver history differs from the synthesis run's: see crossgrasp.demos.validate)
+    v = GraspValidator(spec, repeats=1)
+    try:
+        pos, quat = v.set_object(objects.get("sphere_r30mm"))
+        from crossgrasp.geometry.rotations import quat_to_matrix
+
+        T_obj = np.eye(4)
+        T_obj[:3, :3], T_obj[:3, 3] = quat_to_matrix(quat), pos
+        checks = [v.check(T_obj @ g.hand_pose[0], g.q[0]) for _ in range(3)]
+        assert any(c.success for c in checks) and all(c.q1 >= 0.04 for c in checks)
+        # a hand far above the object lifts nothing
+        far = T_obj @ g.hand_pose[0]
+        far[2, 3] += 0.3
+        assert not v.check(far, g.q[0]).kept
+        with pytest.raises(ValueError, match="expected a"):
+            v.check(np.eye(3), g.q[0])
+    finally:
+        v.close()
+
+
+def test_synthesis_works_for_every_hand_and_reduces_the_energy():
+    asset = load_object_set("smoke").get("cylinder_r25mm_h100mm")
+    for hand in ("allegro", "schunk_svh", "mano", "rutgers"):
+        spec = load_hand(hand)
+        synth = GraspSynthesizer(spec, SynthConfig(batch=8, steps=60))
+        short = GraspSynthesizer(spec, SynthConfig(batch=8, steps=1))
+        out, start = synth.run(asset, seed=1), short.run(asset, seed=1)
+        assert out.q.shape == (8, spec.dof) and np.all(np.isfinite(out.hand_pose))
+        assert np.all(out.q >= spec.lower - 1e-6) and np.all(out.q <= spec.upper + 1e-6)
+        assert np.median(out.energy) < np.median(start.energy), hand
+        assert np.median(out.contact_distance) < np.median(start.contact_distance), hand
+
+
+def test_early_give_up_in_the_lift_ends_failures_sooner_with_the_same_verdict():
+    spec = load_hand("allegro")
+    kin = HandKinematics(spec, num_surface_points=256)
+    results = {}
+    for label, cfg in (("full", SimConfig(give_up_height=None)), ("early", SimConfig())):
+        world = GraspWorld(spec, cfg)
+        try:
+            world.set_object(load_object_set("smoke").get("cube_50mm").urdf_path())
+            world.reset_hand(np.array([0.0, 0.0, 0.3]), np.array([0.0, 0.0, 0.0, 1.0]), spec.rest_pose)
+            steps = [0]
+            step = world.client.stepSimulation
+
+            def counted(*a, _step=step, _n=steps):
+                _n[0] += 1
+                return _step(*a)
+
+            world.client.stepSimulation = counted
+            closing = kin.closing_directions(kin.rest_pose()).numpy()
+            results[label] = (world.lift(closing, np.zeros(spec.dof, dtype=bool)), steps[0])
+        finally:
+            world.close()
+    (full, n_full), (early, n_early) = results["full"], results["early"]
+    assert not full.success and not early.success
+    assert abs(full.rise - early.rise) < 0.01
+    assert n_early < n_full / 2
+
+
+# -- the store -------------------------------------------------------------------------------------------------------
+def _grasps(n: int, C: int = 16) -> ObjectGrasps:
+    rng = np.random.default_rng(n)
+    return ObjectGrasps(
+        np.tile(np.eye(4), (n, 1, 1)), rng.normal(size=(n, C)), rng.normal(size=(n, C)), rng.uniform(size=n),
+        rng.uniform(size=n), {"object": "x", "proposed": 3 * n, "validated": 2 * n, "kept": n, "seconds": 1.0},
+    )  # fmt: skip
+
+
+def test_store_round_trip_summary_and_errors(tmp_path):
+    store = GraspStore(tmp_path, "allegro")
+    store.save("a", _grasps(3))
+    store.save("b", _grasps(0))
+    assert store.done() == ["a", "b"]
+    a = store.load("a")
+    assert np.allclose(a.q, _grasps(3).q) and a.meta["kept"] == 3
+    assert len(store.load("b")) == 0
+    s = store.summary()
+    assert s["objects"] == 2 and s["grasps"] == 3 and s["kept_per_validated"] == 0.5
+    assert not [p for p in store.folder.iterdir() if p.name.startswith(".")]  # no temporary files left
+    with pytest.raises(GraspStoreError, match="no grasps"):
+        store.load("missing")
+    (store.folder / "c.npz").write_bytes(b"not a zip")
+    with pytest.raises(GraspStoreError, match="unreadable"):
+        store.load("c")
+    grasps = store.scan(repair=True)
+    assert set(grasps) == {"a", "b"} and (store.folder / "c.npz.corrupt").exists()
+    with pytest.raises(ValueError, match="plain name"):
+        store.path("../x")
+    with pytest.raises(GraspStoreError, match="disagree"):
+        ObjectGrasps(np.eye(4)[None], np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(2), np.zeros(2), {})
+
+
+def test_synth_killed_midway_resumes_without_redoing_or_corrupting(tmp_path):
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(
+        "hand: allegro\nobjects: {set: smoke}\nsynth: {batch: 4, steps: 10}\n"
+        f"select: {{grasps_per_object: 1, max_rounds: 1, max_validate: 1}}\nworkers: 1\nout: {tmp_path / 'store'}\n"
+    )
+    cmd = [sys.executable, "-m", "crossgrasp.cli", "synth", "--recipe", str(recipe), "--no-progress"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    folder = tmp_path / "store" / "allegro"
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and not (folder.exists() and list(folder.glob("*.npz"))):
+            time.sleep(0.2)
+        assert folder.exists() and list(folder.glob("*.npz")), "the first object never finished"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    first = {p.name: p.stat().st_mtime_ns for p in folder.glob("*.npz")}
+    assert 1 <= len(first) < 4
+    for p in folder.glob("*.npz"):  # every file written before the kill is complete
+        GraspStore(tmp_path / "store", "allegro").load(p.stem)
+    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert f"{len(first)} already in" in out.stdout
+    after = {p.name: p.stat().st_mtime_ns for p in folder.glob("*.npz")}
+    assert len(after) == 4
+    assert all(after[n] == t for n, t in first.items())  # finished objects were not redone
+    assert not [p for p in folder.iterdir() if p.name.startswith(".")]
+
+
+def test_recipes_load_and_refuse_unknown_settings(tmp_path):
+    r = load_synth_recipe(hand="shadow")
+    assert r.hand == "shadow" and r.options.grasps_per_object >= 10
+    objs = recipe_objects(r)
+    assert len(objs) >= 200 and any(n.startswith("proc_") for n in objs.names)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("synth: {batchh: 3}\n")
+    with pytest.raises(ValueError, match="batchh"):
+        load_synth_recipe(bad)
+    bad.write_text("selekt: {}\n")
+    with pytest.raises(ValueError, match="unknown sections"):
+        load_synth_recipe(bad)
+    with pytest.raises(FileNotFoundError):
+        load_synth_recipe(tmp_path / "none.yaml")
+
+
+# -- demonstrations --------------------------------------------------------------------------------------------------
+def test_demo_actions_through_the_adapter_reproduce_the_planned_joint_trajectory():
+    from crossgrasp.demos.record import RecordConfig, make_demo_env
+    from crossgrasp.geometry.ibs import IBSConfig
+    from crossgrasp.transforms import AdapterTransform
+
+    spec = load_hand("allegro")
+    kin = HandKinematics(spec, num_surface_points=256)
+    planner = DemoPlanner(kin, DemoConfig(start_distance=0.15))
+    objects = load_object_set("smoke")
+    env = make_demo_env(spec, objects, RecordConfig(ibs=IBSConfig(v=8, num_points=128), num_surface_points=1000))
+    try:
+        # a grasp-like target: palm 6 cm above the cube's centre, facing down, fingers half closed
+        T = np.eye(4)
+        T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        T[:3, 3] = [0.0, 0.0, 0.06] - T[:3, :3] @ kin.palm_centre.numpy()
+        q = np.clip(np.asarray(spec.rest_pose) + 0.5 * planner.closing, spec.lower, spec.upper)
+        traj, plan = demo_rollout(env, planner, "cube_50mm", T, q)
+    finally:
+        env.close()
+    n = len(plan.q) - 1
+    assert len(traj) >= n
+    K, C = spec.num_fingers, spec.dof
+    action, env_action = traj["action"], traj["env_action"]
+    assert action.shape[-1] == 6 * K + 7 and env_action.shape[-1] == C + 7
+    assert torch.all(action[:n, -1] == -1.0) and torch.all(action[n:, -1] == 1.0)
+    assert float(action[:, : 6 * K].abs().max()) <= 0.005 + 1e-6  # the policy's per-step key point bound
+    assert float(env_action[:, 6 : 6 + C].abs().max()) <= 0.025 + 1e-6  # the env's per-step joint bound
+    assert torch.allclose(action[:, 6 * K : 6 * K + 6], env_action[:, :6])  # dp, dr pass through unchanged
+    # the executed joint targets follow the plan exactly (the demo acts in joint space)
+    assert "ibs" in traj and traj["ibs"].shape[-2] == 128
+    # replayed through the AdapterTransform (default Jacobian adapter), the recorded policy-side actions give back the
+    # executed joint changes: accumulated along the whole demo, the joint trajectory stays within a tolerance
+    adapter = AdapterTransform(spec)
+    q_exec = plan.q[0] + np.cumsum(env_action[:n, 6 : 6 + C].numpy(), axis=0)
+    assert np.abs(q_exec[-1] - plan.q[n]).max() < 1e-4
+    q_replay = [plan.q[0]]
+    for k in range(n):
+        qk = torch.as_tensor(q_replay[-1], dtype=torch.float32)[None]
+        step = adapter.joint_action(action[k : k + 1], qk)[0, 6 : 6 + C].double().numpy()
+        q_replay.append(q_replay[-1] + step)
+    q_replay = np.array(q_replay[1:])
+    kp_dev = np.linalg.norm(planner.key_points(q_replay) - planner.key_points(q_exec), axis=-1).max()
+    kp_moved = np.linalg.norm(planner.key_points(q_exec[-1:]) - planner.key_points(plan.q[:1]), axis=-1).max()
+    assert kp_dev < 0.05 * kp_moved, (
+        kp_dev,
+        kp_moved,
+    )  # measured: 0.9 mm of 92 mm  # the key points, what the policy controls
+    assert np.abs(q_replay - q_exec).max() < 0.1  # the joints, up to the adapter's null-space drift
+
+
+# -- replay ----------------------------------------------------------------------------------------------------------
+def test_demo_seeded_replay_samples_in_proportion_and_round_trips(tmp_path):
+    rb = DemoSeededReplay(env_capacity=200, demo_capacity=100, seed=0)
+    with pytest.raises(RuntimeError, match="empty"):
+        rb.sample(4)
+    rb.extend_demos(TensorDict({"x": torch.ones(60, 3), "y": torch.zeros(60, dtype=torch.int64)}, [60]))
+    assert int(rb.sample(10)["x"][:, 0].sum()) == 10  # only demos so far
+    rb.extend(TensorDict({"x": torch.zeros(140, 3), "y": torch.ones(140, dtype=torch.int64)}, [140]))
+    batch = rb.sample(50)
+    assert int(batch["x"][:, 0].sum()) == 15  # 50 x 60 / 200
+    assert transition_bytes(batch) == 3 * 4 + 8  # the sampler's "index" is not stored, so not counted
+    rb.save(tmp_path / "rb")
+    rb.save(tmp_path / "rb")  # replacing an older copy
+    again = DemoSeededReplay(env_capacity=200, demo_capacity=100)
+    again.load(tmp_path / "rb")
+    assert len(again.env) == 140 and len(again.demo) == 60
+    assert torch.equal(again.demo.storage[:60]["x"], rb.demo.storage[:60]["x"])
+    small = DemoSeededReplay(env_capacity=10, demo_capacity=100)
+    with pytest.raises(ValueError, match="more than"):
+        small.load(tmp_path / "rb")
+    with pytest.raises(FileNotFoundError, match="not a saved"):
+        again.load(tmp_path / "nothing")
