@@ -9,6 +9,7 @@ crossgrasp transfer --hand NAME|YAML [--recipe YAML] [--updates N]   a new hand'
 crossgrasp synth --hand NAME --objects SET [--recipe YAML] [--limit N] [--workers N]   validated grasps into a store
 crossgrasp demos record --hand NAME [--store DIR] [--episodes N] [--out DIR]   demo buffer + the expert's success rate
 crossgrasp demos gif --hand NAME [--store DIR] [--object NAME] [--out GIF]     a GIF of one demonstration
+crossgrasp train RECIPE.yaml [--resume] [section.field=value ...]   SAC training (recipes/train/)
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
 """
 
@@ -101,8 +102,15 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--out", type=Path, default=None, help="default: runs/demos/<hand>")
     gif = dv.choices["gif"]
     gif.add_argument("--object", default=None, help="an object with grasps (default: the first in the store)")
-    gif.add_argument("--grasp", type=int, default=0, help="which of its grasps")
+    gif.add_argument("--grasp", type=int, default=0, help="which of its grasps (with --object)")
+    gif.add_argument("--tries", type=int, default=10, help="without --object: the first demo that lifts, of this many")
     gif.add_argument("--out", type=Path, default=None, help="default: runs/demos/<hand>.gif")
+
+    tn = verbs.add_parser("train", help="SAC training of the policy from a recipe (recipes/train/)")
+    tn.add_argument("recipe", type=Path, help="a training recipe, e.g. recipes/train/smoke.yaml")
+    tn.add_argument("overrides", nargs="*", help="section.field=value overrides, e.g. collector.total_frames=200")
+    tn.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
+    tn.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -354,6 +362,29 @@ def _synth(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    from crossgrasp.adaptation.checkpoint import CheckpointError
+    from crossgrasp.training import Trainer, load_train_config
+
+    try:
+        cfg = load_train_config(args.recipe, args.overrides)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}")
+        return 2
+    trainer = Trainer(cfg, progress=not args.no_progress)
+    try:
+        result = trainer.run(resume=args.resume)
+    except CheckpointError as exc:
+        print(f"error: {exc}")
+        return 2
+    print(
+        f"{cfg.checkpoint.out}: {result['frames']} frames, {result['updates']} updates, {result['episodes']} episodes "
+        f"({result['successes']} lifted), demo transitions {result['demo_transitions']}; "
+        + ", ".join(f"{k} {result[k]:.3g}" for k in ("loss_actor", "loss_qvalue", "alpha") if k in result)
+    )
+    return 0
+
+
 def _demos(args) -> int:
     import json
 
@@ -377,23 +408,42 @@ def _demos(args) -> int:
         return 2
     ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_points)
     if args.action == "gif":
+        import numpy as np
+
         from crossgrasp.viz.episode import CameraConfig, render_rgb, save_gif
 
-        name = args.object or have[0]
-        if name not in have:
-            print(f"error: no grasps of {spec.name} on {name!r} in {store.folder}; objects with grasps: {have[:5]}...")
+        names = [args.object] if args.object else have
+        if args.object and args.object not in have:
+            print(
+                f"error: no grasps of {spec.name} on {args.object!r} in {store.folder}; objects with grasps: {have[:5]}"
+            )
             return 2
-        store_one = _OneGrasp(store, name, args.grasp)
-        cam = CameraConfig.orbit(distance=0.55, elevation_deg=30.0, azimuth_deg=-60.0, width=320, height=240)
-        frames = []
-        _, stats = record_demos(
-            spec, store_one, objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs),
-            on_step=lambda env: frames.append(render_rgb(env.base_env.world.client, cam)),
-        )  # fmt: skip
-        frames += [frames[-1]] * 10  # hold the last frame (the lifted object) for half a second
+
+        def frame(env) -> np.ndarray:  # a camera that follows the object (it ends 0.6 m up, in the hand)
+            pos, _ = env.base_env.world.object_pose()
+            cam = CameraConfig.orbit(
+                distance=0.42, elevation_deg=32.0, azimuth_deg=-55.0, width=320, height=240,
+                target=(float(pos[0]), float(pos[1]), float(pos[2]) + 0.03),
+            )  # fmt: skip
+            return render_rgb(env.base_env.world.client, cam)
+
+        tries = [(n, i) for n in names for i in range(len(store.load(n)))]
+        tries = tries[args.grasp : args.grasp + 1] if args.object else tries[: args.tries]
+        for k, (name, i) in enumerate(tries):
+            frames: list = []
+            _, stats = record_demos(
+                spec, _OneGrasp(store, name, i), objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs),
+                on_step=lambda env, frames=frames: frames.append(frame(env)),
+            )  # fmt: skip
+            if stats["successes"] or k == len(tries) - 1:
+                break
+        frames += [frames[-1]] * 10  # hold the last frame (after the lift) for a moment
         out = save_gif(frames[::2], args.out or Path("runs/demos") / f"{spec.name}.gif", fps=15)
         verdict = "lifted it" if stats["successes"] else "did not lift it"
-        print(f"{out}: {spec.name} on {name}, grasp {args.grasp}: {stats['mean_steps']:.0f} steps, {verdict}")
+        print(
+            f"{out}: {spec.name} on {name}, grasp {i}: {stats['mean_steps']:.0f} steps, {verdict} "
+            f"(demo {k + 1} of the {len(tries)} tried)"
+        )
         return 0
     from crossgrasp.demos.replay import DemoSeededReplay
 
@@ -456,6 +506,12 @@ def _demo(out: Path) -> int:
     print(f"gallery: {path}")
     print(f"IBS picture: {_ibs_show('shadow', 'ycb', '005_tomato_soup_can', 0.08, 40.0, 20.0, out / 'ibs.png')}")
     _demo_grasps()
+    grasps = RECIPES.parent / "data" / "grasps"
+    if (grasps / "shadow").exists():
+        print("an interpolated demonstration of a synthesised Shadow grasp (data/grasps), as a GIF:")
+        gif = ["demos", "gif", "--hand", "shadow", "--store", str(grasps), "--tries", "3"]
+        gif += ["--out", str(out / "demo_shadow.gif")]
+        _demos(build_parser().parse_args(gif))
     return 0
 
 
@@ -520,6 +576,8 @@ def main(argv: list[str] | None = None) -> int:
         return _synth(args)
     if args.verb == "demos":
         return _demos(args)
+    if args.verb == "train":
+        return _train(args)
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from conftest import SHIPPED, TOY_YAML
 from PIL import Image
@@ -39,6 +41,10 @@ def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
     for name in SHIPPED:
         assert name in text
     assert (tmp_path / "hand_gallery.png").stat().st_size > 10_000
+    if (
+        Path(__file__).resolve().parent.parent / "data" / "grasps" / "shadow"
+    ).exists():  # the committed grasps: a demonstration GIF too
+        assert (tmp_path / "demo_shadow.gif").stat().st_size > 10_000
 
 
 def test_hands_generate_writes_a_hand_that_checks(tmp_path, capsys):

@@ -311,3 +311,26 @@ def test_demo_seeded_replay_samples_in_proportion_and_round_trips(tmp_path):
         small.load(tmp_path / "rb")
     with pytest.raises(FileNotFoundError, match="not a saved"):
         again.load(tmp_path / "nothing")
+
+
+def test_queue_episode_starts_the_next_episode_where_asked_and_refuses_bad_input():
+    from crossgrasp.envs import GraspEnv
+
+    env = GraspEnv(hand="allegro", objects="smoke", seed=0)
+    try:
+        T = np.eye(4)
+        T[:3, 3] = [0.0, 0.0, 0.25]
+        env.queue_episode("cube_50mm", T, np.asarray(env.spec.rest_pose))
+        td = env.reset()
+        assert env.object_name == "cube_50mm"
+        T_hand = env.kin.hand_to_world(td["base_pos"][None].double(), td["base_quat"][None].double())[0].numpy()
+        obj_z = float(td["object_pos"][2])
+        assert np.allclose(T_hand[:3, 3], [0.0, 0.0, obj_z + 0.25], atol=2e-3)
+        with pytest.raises(ValueError, match="not in the env's set"):
+            env.queue_episode("no_such_object", T, np.asarray(env.spec.rest_pose))
+        with pytest.raises(ValueError, match="expected a"):
+            env.queue_episode("cube_50mm", np.eye(3), np.asarray(env.spec.rest_pose))
+        with pytest.raises(ValueError, match="non-finite"):
+            env.queue_episode("cube_50mm", np.full((4, 4), np.nan), np.asarray(env.spec.rest_pose))
+    finally:
+        env.close()

@@ -50,6 +50,9 @@ class SynthOptions:
         max_rounds: at most this many batches per object.
         max_validate: per batch, at most this many candidates (lowest energy first) go to the lift test.
         max_energy: candidates above this final energy are not validated (None: no limit).
+        give_up_after: abandon an object once this many validations kept nothing (None: never). Objects are bimodal:
+            of 8 Shadow training objects, 32 candidates each, 5 kept 8-29 and 3 kept 0-2; abandoning the hopeless ones
+            early spends the time on objects that yield.
         geometric_filter: validate only candidates that pass the synthesiser's geometric filter.
         min_q1: Q1 threshold for keeping a grasp (paper: 0.04).
         seed: the run's seed; each object's batches are seeded from it and the object's name.
@@ -61,6 +64,7 @@ class SynthOptions:
     max_rounds: int = 3
     max_validate: int = 12
     max_energy: float | None = None
+    give_up_after: int | None = 12
     geometric_filter: bool = True
     min_q1: float = 0.04
     seed: int = 0
@@ -89,6 +93,10 @@ def synthesize_object(synth: GraspSynthesizer, validator, asset, opts: SynthOpti
     T_obj_inv = np.linalg.inv(T_obj)
     kept: list[tuple] = []
     proposed = validated = 0
+
+    def hopeless(n_validated: int, n_kept: int) -> bool:
+        return opts.give_up_after is not None and n_kept == 0 and n_validated >= opts.give_up_after
+
     synth_s = 0.0
     for r in range(opts.max_rounds):
         cand = synth.run(asset, (pos, quat), seed=_object_seed(opts.seed, asset.name, r))
@@ -103,9 +111,9 @@ def synthesize_object(synth: GraspSynthesizer, validator, asset, opts: SynthOpti
             check = validator.check(cand.hand_pose[i], cand.q[i])
             if check.kept:
                 kept.append((T_obj_inv @ cand.hand_pose[i], cand.q[i], check.q_closed, check.q1, check.rise))
-            if len(kept) >= opts.grasps_per_object:
+            if len(kept) >= opts.grasps_per_object or hopeless(validated, len(kept)):
                 break
-        if len(kept) >= opts.grasps_per_object:
+        if len(kept) >= opts.grasps_per_object or hopeless(validated, len(kept)):
             break
     C = synth.spec.dof
     cols = list(zip(*kept, strict=True)) if kept else [np.zeros((0, 4, 4)), np.zeros((0, C)), np.zeros((0, C)), [], []]

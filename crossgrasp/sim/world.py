@@ -48,6 +48,8 @@ class SimConfig:
         close_force: joint motor force while closing and squeezing (N m).
         lift_height: how far the hand is lifted (m); lift_time: in how long (s).
         hold_time: how long (s), at most, the lifted object is watched for before the verdict.
+        close_until_touch: the closing phase ends as soon as every closing joint has frozen on a touch (the rest of
+            `close_time` would only hold the fingers still); False: always close for `close_time`.
         give_up_height: the lift ends early, as a failure, once the hand has risen this much (m) while the object has
             risen less than `left_behind` (m): the fingers have let it go and it lies on the table (None: always lift
             fully). Only failures end early; no verdict changes.
@@ -75,6 +77,7 @@ class SimConfig:
     lift_height: float = 0.6
     lift_time: float = 1.0
     hold_time: float = 2.0
+    close_until_touch: bool = True
     give_up_height: float | None = 0.15
     left_behind: float = 0.01
     success_rise: float = 0.2
@@ -130,6 +133,7 @@ class GraspWorld:
         self.base_target = (np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, 0.0, 1.0]))
         self.q_target = np.asarray(spec.rest_pose, dtype=float)
         self._closed = False
+        self._below: list[set[int]] | None = None
 
     # -- object ----------------------------------------------------------------------------------------------------
     def set_object(self, urdf_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -242,9 +246,9 @@ class GraspWorld:
         Args:
             closing: (C,) per actuated joint, +1 / -1 for the direction that closes the hand, 0 for joints that stay.
 
-        Velocity control of the closing joints (thumb `thumb_close_speed`, others `close_speed`) for `close_time`, each
-        joint freezing once its link (or a link below it) touches the object; then the touching joints are squeezed at
-        twice the speed for `squeeze_time`.
+        Velocity control of the closing joints (thumb `thumb_close_speed`, others `close_speed`) for `close_time` (or
+        until all have frozen, `close_until_touch`), each joint freezing once its link (or a link below it) touches the
+        object; then the touching joints are squeezed at twice the speed for `squeeze_time`.
         """
         c, cfg, spec = self.client, self.config, self.spec
         closing = np.asarray(closing, dtype=float)
@@ -252,15 +256,22 @@ class GraspWorld:
         speed = np.array([cfg.thumb_close_speed if j in thumb else cfg.close_speed for j in spec.joint_names])
         below = self._links_below_joint()
         frozen = np.zeros(spec.dof, dtype=bool)
+        moving = closing != 0
         self._z_before_lift = self.object_pose()[0][2]
+        sent = None
         for _ in range(int(cfg.close_time / cfg.time_step)):
             touching = self.touching_links()
             frozen |= np.array([bool(below[k] & touching) for k in range(spec.dof)])
-            self._drive_joints(np.where(frozen, 0.0, closing * speed))
+            if cfg.close_until_touch and np.all(frozen[moving]):
+                break
+            velocity = np.where(frozen, 0.0, closing * speed)
+            if sent is None or not np.array_equal(velocity, sent):  # a motor command holds until changed
+                self._drive_joints(velocity)
+                sent = velocity
             c.stepSimulation()
         touched = np.array([bool(below[k] & self.touching_links()) for k in range(spec.dof)]) | frozen
+        self._drive_joints(np.where(touched, 2.0 * closing * speed, 0.0))
         for _ in range(int(cfg.squeeze_time / cfg.time_step)):
-            self._drive_joints(np.where(touched, 2.0 * closing * speed, 0.0))
             c.stepSimulation()
         return touched
 
@@ -308,6 +319,11 @@ class GraspWorld:
 
     def _links_below_joint(self) -> list[set[int]]:
         """Per actuated joint, the PyBullet link indices it moves (its child link and everything below)."""
+        if self._below is None:
+            self._below = self._find_links_below_joint()
+        return self._below
+
+    def _find_links_below_joint(self) -> list[set[int]]:
         c, hand = self.client, self.hand
         parent = {i: c.getJointInfo(hand.body, i)[16] for i in range(c.getNumJoints(hand.body))}
         out = []

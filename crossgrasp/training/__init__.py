@@ -1,0 +1,6 @@
+"""SAC training of the cross-hand policy (recipes in `recipes/train/`)."""
+
+from crossgrasp.training.config import TrainConfig, load_train_config
+from crossgrasp.training.trainer import Trainer, stored_keys
+
+__all__ = ["TrainConfig", "Trainer", "load_train_config", "stored_keys"]

@@ -1,0 +1,163 @@
+"""Training recipes (`recipes/train/*.yaml`): every setting of a SAC run, with dotted command-line overrides.
+
+A recipe is a mapping of sections, each the fields of one dataclass below; unknown sections or fields are refused with
+the valid names. Overrides are ``section.field=value`` strings (values parsed as YAML), e.g.
+``crossgrasp train recipes/train/smoke.yaml collector.total_frames=200 seed=3``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from crossgrasp.models import ModelConfig
+
+__all__ = [
+    "CheckpointSettings",
+    "CollectorSettings",
+    "DemoSettings",
+    "ObservationSettings",
+    "ReplaySettings",
+    "SACSettings",
+    "TrainConfig",
+    "load_train_config",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservationSettings:
+    """The transform chain: IBS sampling and the posed hand cloud."""
+
+    ibs_v: int = 10
+    ibs_points: int = 512
+    ibs_radius: float = 0.18
+    num_surface_points: int = 4000
+
+
+@dataclasses.dataclass(frozen=True)
+class SACSettings:
+    """SAC (../shared/PAPER_FACTS.md section 8, the predecessor's values by default)."""
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr_actor: float = 3e-4
+    lr_critic: float = 3e-4
+    lr_alpha: float = 3e-5
+    batch_size: int = 32
+    updates_per_frame: float = 1.0
+    init_random_frames: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplaySettings:
+    """Buffer sizes (transitions) and where they live (RAM unless `memmap`)."""
+
+    env_capacity: int = 100_000
+    demo_capacity: int = 50_000
+    memmap: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoSettings:
+    """Demonstrations seeding the demo buffer: from a grasp store, before training starts."""
+
+    store: str | None = "data/grasps"
+    episodes: int = 0
+    per_object: int = 20
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectorSettings:
+    """Collection: frames per batch, total frames, and the backend (one process here; see the training issue)."""
+
+    frames_per_batch: int = 200
+    total_frames: int = 10_000
+    max_steps: int = 200
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckpointSettings:
+    """Where the run writes, and how often it checkpoints (wall-clock seconds and at the end)."""
+
+    out: str = "runs/train/run"
+    every_seconds: float = 300.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    hand: str = "shadow"
+    objects: str = "train"
+    objects_from_store: bool = False
+    object_limit: int | None = None
+    seed: int = 0
+    observation: ObservationSettings = dataclasses.field(default_factory=ObservationSettings)
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    sac: SACSettings = dataclasses.field(default_factory=SACSettings)
+    replay: ReplaySettings = dataclasses.field(default_factory=ReplaySettings)
+    demos: DemoSettings = dataclasses.field(default_factory=DemoSettings)
+    collector: CollectorSettings = dataclasses.field(default_factory=CollectorSettings)
+    checkpoint: CheckpointSettings = dataclasses.field(default_factory=CheckpointSettings)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_SECTIONS = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
+_NESTED = {
+    "observation": ObservationSettings, "model": ModelConfig, "sac": SACSettings, "replay": ReplaySettings,
+    "demos": DemoSettings, "collector": CollectorSettings, "checkpoint": CheckpointSettings,
+}  # fmt: skip
+
+
+def _build(cls, data: dict, where: str):
+    valid = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(valid)
+    if unknown:
+        raise ValueError(f"{where}: unknown settings {sorted(unknown)}; valid: {sorted(valid)}")
+    kwargs = {}
+    for k, v in data.items():
+        default = getattr(cls(), k) if k in valid else None
+        kwargs[k] = tuple(v) if isinstance(default, tuple) and isinstance(v, list) else v
+    return cls(**kwargs)
+
+
+def _apply(data: dict, override: str) -> None:
+    if "=" not in override:
+        raise ValueError(f"override {override!r} is not of the form section.field=value")
+    key, value = override.split("=", 1)
+    parts = key.strip().split(".")
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ValueError(f"override {override!r}: {p!r} is not a section")
+    node[parts[-1]] = yaml.safe_load(value)
+
+
+def load_train_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
+    """Read a recipe and apply ``section.field=value`` overrides."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"recipe {path} not found")
+    data: dict[str, Any] = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a recipe is a mapping of sections, got {type(data).__name__}")
+    for o in overrides:
+        _apply(data, o)
+    unknown = set(data) - set(_SECTIONS)
+    if unknown:
+        raise ValueError(f"{path}: unknown sections {sorted(unknown)}; valid: {sorted(_SECTIONS)}")
+    kwargs = {}
+    for k, v in data.items():
+        if k in _NESTED:
+            if not isinstance(v, dict):
+                raise ValueError(f"{path}: section {k!r} must be a mapping")
+            kwargs[k] = _build(_NESTED[k], v, f"{path}: {k}")
+        else:
+            kwargs[k] = v
+    return TrainConfig(**kwargs)

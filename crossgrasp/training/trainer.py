@@ -1,0 +1,282 @@
+"""SAC training of the cross-hand policy from a recipe: collector, demo-seeded replay, checkpoints and resume.
+
+`Trainer(config).run()` builds GraspEnv behind the full transform chain (policy-side action through the adapter), the
+transformer actor and twin critics (`crossgrasp.models`), TorchRL's `SACLoss` with `SoftUpdate` and automatic entropy,
+and a `DemoSeededReplay` whose demo buffer is filled from the grasp store before the first frame. It then alternates a
+collector batch with `updates_per_frame` updates per collected frame, logs through TorchRL's `CSVLogger`, and writes a
+checkpoint atomically every `every_seconds` and at the end: the loss module's state (actor, critics, target critics,
+log alpha), the optimisers, the counters, the RNG states and the replay buffers. `run(resume=True)` continues from it:
+the counters and every stored transition come back; the episode that was running when the checkpoint was written is
+started anew.
+
+Status: single-process collection; the learned adapter's training beside SAC, evaluation on held-out objects, the
+multi-process and Ray collectors and the `cpu` / `paper` recipes are the rest of the training issue.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+
+from crossgrasp import keys
+from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save
+from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
+from crossgrasp.geometry.ibs import IBSConfig
+from crossgrasp.hands import load_hand
+from crossgrasp.models import make_actor, make_critic, target_entropy
+from crossgrasp.provenance import code_version
+from crossgrasp.training.config import TrainConfig
+
+__all__ = ["Trainer", "stored_keys"]
+
+log = logging.getLogger(__name__)
+
+_NEXT = ("reward", "done", "terminated", "truncated")
+
+
+def stored_keys(config: TrainConfig) -> list:
+    """What a transition keeps in the replay buffers: the models' inputs, the action, and the next step's."""
+    obs = [keys.QPOS, keys.S_KEY, keys.IBS] if config.model.variant == "single" else [keys.S_KEY, keys.IBS]
+    return [*obs, "action", *[("next", k) for k in (*obs, *_NEXT)]]
+
+
+class Trainer:
+    """One SAC run (see the module docstring).
+
+    Args:
+        config: the recipe.
+        progress: a progress bar with the live figures.
+    """
+
+    def __init__(self, config: TrainConfig, *, progress: bool = False) -> None:
+        from torchrl.objectives import SACLoss, SoftUpdate
+
+        self.cfg, self.progress = config, progress
+        torch.manual_seed(config.seed)
+        np.random.seed(config.seed)
+        self.spec = load_hand(config.hand)
+        self.objects = self._objects()
+        self.env = self._make_env()
+        self.actor = make_actor(self.spec, config.model)
+        self.critic = make_critic(self.spec, config.model)
+        with torch.no_grad():  # materialise lazy shapes on one observation
+            self.actor(self.env.reset())
+        self.loss = SACLoss(
+            self.actor, self.critic, num_qvalue_nets=2, target_entropy=target_entropy(self.spec, config.model),
+            deactivate_vmap=True,
+        )  # fmt: skip
+        self.loss.make_value_estimator(gamma=config.sac.gamma)
+        self.updater = SoftUpdate(self.loss, tau=config.sac.tau)
+        sac = config.sac
+        self.optim = {
+            "actor": torch.optim.Adam(list(self.loss.actor_network_params.values(True, True)), lr=sac.lr_actor),
+            "critic": torch.optim.Adam(list(self.loss.qvalue_network_params.values(True, True)), lr=sac.lr_critic),
+            "alpha": torch.optim.SGD([self.loss.log_alpha], lr=sac.lr_alpha),
+        }
+        self.out = Path(config.checkpoint.out)
+        rp = config.replay
+        self.replay = DemoSeededReplay(
+            rp.env_capacity, rp.demo_capacity, seed=config.seed, memmap_dir=self.out / "memmap" if rp.memmap else None
+        )
+        self.counters = {"frames": 0, "updates": 0, "episodes": 0, "successes": 0, "demo_transitions": 0}
+        self.keys = stored_keys(config)
+
+    # -- construction ----------------------------------------------------------------------------------------------
+    def _objects(self):
+        from crossgrasp.demos.store import GraspStore
+        from crossgrasp.objects import load_object_set
+
+        full = load_object_set(self.cfg.objects)
+        if self.cfg.objects_from_store:
+            if not self.cfg.demos.store:
+                raise ValueError("objects_from_store needs demos.store (a grasp store's root)")
+            store = GraspStore(self.cfg.demos.store, self.spec.name)
+            names = [n for n in store.done() if n in full and len(store.load(n))]
+            if not names:
+                raise ValueError(f"no grasps of {self.spec.name} on set {self.cfg.objects!r} in {store.folder}")
+            full = full.subset(names)
+        if self.cfg.object_limit is not None:
+            full = full.subset(full.names[: self.cfg.object_limit])
+        return full
+
+    def _ibs(self) -> IBSConfig:
+        o = self.cfg.observation
+        return IBSConfig(radius=o.ibs_radius, v=o.ibs_v, num_points=o.ibs_points)
+
+    def _make_env(self):
+        from torchrl.envs import TransformedEnv
+
+        from crossgrasp.envs import GraspEnv
+        from crossgrasp.envs.grasp_env import EnvConfig
+        from crossgrasp.transforms import grasp_transforms
+
+        cfg = self.cfg
+        chain = grasp_transforms(
+            self.spec, ibs=self._ibs(), num_surface_points=cfg.observation.num_surface_points,
+            drop_intermediates=True, seed=cfg.seed,
+        )  # fmt: skip
+        env_cfg = EnvConfig(max_steps=cfg.collector.max_steps)
+        return TransformedEnv(GraspEnv(hand=self.spec, objects=self.objects, seed=cfg.seed, config=env_cfg), chain)
+
+    # -- demonstrations --------------------------------------------------------------------------------------------
+    def seed_demos(self) -> dict:
+        """Record `demos.episodes` demonstrations from the store into the demo buffer; returns the expert's stats."""
+        from crossgrasp.demos.record import RecordConfig, record_demos
+        from crossgrasp.demos.store import GraspStore
+
+        d = self.cfg.demos
+        if d.episodes <= 0 or not d.store:
+            return {"episodes": 0}
+        store = GraspStore(d.store, self.spec.name)
+        rec = RecordConfig(
+            grasps_per_object=d.per_object, ibs=self._ibs(), num_surface_points=self.cfg.observation.num_surface_points,
+            seed=self.cfg.seed,
+        )  # fmt: skip
+        objects = self.objects.subset([n for n in self.objects.names if n in set(store.done())])
+        trajectories, stats = record_demos(self.spec, store, objects, rec, max_episodes=d.episodes)
+        if trajectories:
+            data = torch.cat([t.reshape(-1) for t in trajectories]).select(*self.keys)
+            self.replay.extend_demos(data)
+            self.counters["demo_transitions"] = len(self.replay.demo)
+        return stats
+
+    # -- one update ------------------------------------------------------------------------------------------------
+    def update(self) -> dict[str, float]:
+        batch = self.replay.sample(self.cfg.sac.batch_size)
+        out = self.loss(batch)
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        if not torch.isfinite(total):
+            raise FloatingPointError(
+                f"non-finite SAC loss at update {self.counters['updates']}: "
+                + ", ".join(f"{k}={float(out[k]):.3g}" for k in ("loss_actor", "loss_qvalue", "loss_alpha"))
+            )
+        for opt in self.optim.values():
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt in self.optim.values():
+            opt.step()
+        self.updater.step()
+        self.counters["updates"] += 1
+        return {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+
+    # -- the loop --------------------------------------------------------------------------------------------------
+    def run(self, *, resume: bool = False) -> dict:
+        """Train until `collector.total_frames`; returns the final counters and the last losses."""
+        from torchrl.collectors import Collector
+        from torchrl.record.loggers import CSVLogger
+
+        cfg = self.cfg
+        self.out.mkdir(parents=True, exist_ok=True)
+        if resume and (self.out / "checkpoint.pt").exists():
+            self.load()
+            log.info("resumed at %s", self.counters)
+        elif not len(self.replay.demo):
+            stats = self.seed_demos()
+            (self.out / "demos.json").write_text(json.dumps({k: v for k, v in stats.items() if k != "per_object"}))
+        remaining = cfg.collector.total_frames - self.counters["frames"]
+        logger = CSVLogger(exp_name="log", log_dir=str(self.out))
+        last: dict[str, float] = {}
+        if remaining <= 0:
+            return {**self.counters, **last}
+        collector = Collector(
+            self.env, self.actor, frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
+            init_random_frames=max(0, cfg.sac.init_random_frames - self.counters["frames"]),
+            auto_register_policy_transforms=False,  # the actor keeps no recurrent state: no InitTracker needed
+        )  # fmt: skip
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.collector.total_frames, initial=self.counters["frames"], desc="train", unit="frame")
+        t_ckpt = time.monotonic()
+        try:
+            for batch in collector:
+                data = batch.reshape(-1)
+                self._count_episodes(data)
+                self.replay.extend(data.select(*self.keys))
+                self.counters["frames"] += len(data)
+                credit = self.counters["frames"] * cfg.sac.updates_per_frame - self.counters["updates"]
+                for _ in range(int(credit)):
+                    last = self.update()
+                collector.update_policy_weights_()
+                step = self.counters["frames"]
+                for k, v in {**last, **self.counters}.items():
+                    logger.log_scalar(k, float(v), step=step)
+                if bar is not None:
+                    bar.update(len(data))
+                    bar.set_postfix(
+                        upd=self.counters["updates"], eps=self.counters["episodes"], succ=self.counters["successes"],
+                        q=f"{last.get('loss_qvalue', float('nan')):.3g}",
+                    )  # fmt: skip
+                if time.monotonic() - t_ckpt >= cfg.checkpoint.every_seconds:
+                    self.save()
+                    t_ckpt = time.monotonic()
+        finally:
+            collector.shutdown()
+            if bar is not None:
+                bar.close()
+        self.save()
+        return {**self.counters, **last}
+
+    def _count_episodes(self, data: TensorDictBase) -> None:
+        done = data.get(("next", "done")).reshape(-1)
+        success = data.get(("next", keys.SUCCESS)).reshape(-1)
+        self.counters["episodes"] += int(done.sum())
+        self.counters["successes"] += int((done & success).sum())
+
+    # -- checkpoints -----------------------------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {
+            "format": "crossgrasp-sac-1",
+            "hand": self.spec.name,
+            "config": self.cfg.as_dict(),
+            "code": code_version(),
+            "loss": self.loss.state_dict(),
+            "optim": {k: o.state_dict() for k, o in self.optim.items()},
+            "counters": dict(self.counters),
+            "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "env": self.env.base_env.rng},
+            "replay_sizes": {"env": len(self.replay.env), "demo": len(self.replay.demo)},
+            "transition_bytes": transition_bytes(self.replay.env.storage[:1]) if len(self.replay.env) else 0,
+        }
+
+    def save(self) -> None:
+        """Replay buffers first, then the checkpoint that names their sizes (both written atomically)."""
+        self.replay.save(self.out / "replay")
+        atomic_torch_save(self.state(), self.out / "checkpoint.pt")
+
+    def load(self) -> None:
+        """Restore from `out/checkpoint.pt` (refused with a message when it is not this run's or is broken)."""
+        path = self.out / "checkpoint.pt"
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from exc
+        if not isinstance(state, dict) or state.get("format") != "crossgrasp-sac-1":
+            raise CheckpointError(f"{path}: not a crossgrasp SAC checkpoint (format {state.get('format')!r})")
+        if state["hand"] != self.spec.name:
+            raise CheckpointError(f"{path}: a checkpoint of hand {state['hand']!r}, this run trains {self.spec.name!r}")
+        mine, theirs = self.cfg.as_dict(), state["config"]
+        if mine["model"] != theirs["model"]:
+            raise CheckpointError(f"{path}: written with model {theirs['model']}, this recipe has {mine['model']}")
+        try:
+            self.loss.load_state_dict(state["loss"])
+            for k, o in self.optim.items():
+                o.load_state_dict(state["optim"][k])
+        except (RuntimeError, KeyError, ValueError) as exc:
+            raise CheckpointError(f"{path}: does not fit this run's networks: {exc}") from exc
+        self.replay.load(self.out / "replay")
+        sizes = {"env": len(self.replay.env), "demo": len(self.replay.demo)}
+        if sizes != state["replay_sizes"]:
+            raise CheckpointError(
+                f"{path}: the replay on disk holds {sizes}, the checkpoint says {state['replay_sizes']}"
+            )
+        self.counters = dict(state["counters"])
+        torch.set_rng_state(state["rng"]["torch"])
+        np.random.set_state(state["rng"]["numpy"])
+        self.env.base_env.rng = state["rng"]["env"]

@@ -1,0 +1,34 @@
+# Smoke: seconds of training end to end (demos from the committed Shadow grasps, collection, SAC updates, checkpoint).
+# It runs in `make test` (tests/test_training.py), which asserts finite losses and that both buffers fill.
+#   crossgrasp train recipes/train/smoke.yaml
+hand: shadow
+objects: train
+objects_from_store: true   # the env's objects: those with grasps in demos.store
+object_limit: 2
+seed: 0
+observation:
+  ibs_v: 6
+  ibs_points: 64
+  num_surface_points: 1000
+model:                     # crossgrasp.models.ModelConfig: a small network
+  d_model: 32
+  point_widths: [16, 32]
+  ff_dim: 64
+sac:
+  batch_size: 8
+  updates_per_frame: 0.5
+  init_random_frames: 16
+replay:
+  env_capacity: 1000
+  demo_capacity: 1000
+demos:
+  store: data/grasps
+  episodes: 2
+  per_object: 1
+collector:
+  frames_per_batch: 16
+  total_frames: 48
+  max_steps: 30
+checkpoint:
+  out: runs/train/smoke
+  every_seconds: 0
