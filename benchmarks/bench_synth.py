@@ -19,8 +19,8 @@ import tempfile
 import time
 
 import numpy as np
+from common import machine_info, report
 
-from benchmarks.common import machine_info, report
 from crossgrasp.demos.pipeline import synthesize_objects
 from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
 from crossgrasp.demos.store import GraspStore

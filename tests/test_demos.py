@@ -306,6 +306,9 @@ def test_demo_seeded_replay_samples_in_proportion_and_round_trips(tmp_path):
     again.load(tmp_path / "rb")
     assert len(again.env) == 140 and len(again.demo) == 60
     assert torch.equal(again.demo.storage[:60]["x"], rb.demo.storage[:60]["x"])
+    bigger = DemoSeededReplay(env_capacity=500, demo_capacity=80)  # other capacities that hold the data
+    bigger.load(tmp_path / "rb")
+    assert len(bigger.env) == 140 and torch.equal(bigger.env.storage[:140]["x"], rb.env.storage[:140]["x"])
     small = DemoSeededReplay(env_capacity=10, demo_capacity=100)
     with pytest.raises(ValueError, match="more than"):
         small.load(tmp_path / "rb")

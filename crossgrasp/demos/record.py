@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 from tensordict import TensorDictBase
 
+from crossgrasp import keys
 from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
 from crossgrasp.demos.store import GraspStore
 from crossgrasp.geometry.ibs import IBSConfig
@@ -85,7 +86,8 @@ def record_demos(
         max_episodes: stop after this many episodes.
 
     Returns:
-        (trajectories, stats): stats has episodes, successes, success_rate, steps, seconds and per-object counts.
+        (trajectories, stats): stats has episodes, successes, success_rate, steps, seconds, per-object counts and
+        one record per episode (object, grasp index, steps, stopped, success, Q1).
     """
     config = config or RecordConfig()
     env = make_demo_env(spec, objects, config)
@@ -95,7 +97,7 @@ def record_demos(
     for name in objects.names:
         if name in done:
             g = store.load(name)
-            jobs += [(name, g.hand_pose[i], g.q[i]) for i in range(min(len(g), config.grasps_per_object))]
+            jobs += [(name, i, g.hand_pose[i], g.q[i]) for i in range(min(len(g), config.grasps_per_object))]
     if max_episodes is not None:
         jobs = jobs[:max_episodes]
     bar = None
@@ -103,13 +105,18 @@ def record_demos(
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), desc=f"demos {spec.name}", unit="ep")
-    trajectories, per_object = [], {}
+    trajectories, per_object, episodes_log = [], {}, []
     successes = steps = 0
     start = time.perf_counter()
     try:
-        for name, pose, q in jobs:
+        for name, index, pose, q in jobs:
             traj, _ = demo_rollout(env, planner, name, pose, q, on_step=on_step)
-            ok = bool(traj[-1].get(("next", "success")))
+            last = traj[-1]
+            ok = bool(last.get(("next", "success")))
+            episodes_log.append(
+                {"object": name, "grasp": index, "steps": len(traj), "success": ok,
+                 "stopped": bool(last.get(("next", keys.STOPPED))), "q1": float(last.get(("next", keys.Q1)))}
+            )  # fmt: skip
             successes += ok
             steps += len(traj)
             n, s = per_object.get(name, (0, 0))
@@ -133,5 +140,6 @@ def record_demos(
         "objects": len(per_object),
         "seconds": time.perf_counter() - start,
         "per_object": {k: {"episodes": v[0], "successes": v[1]} for k, v in per_object.items()},
+        "per_episode": episodes_log,
     }
     return trajectories, stats

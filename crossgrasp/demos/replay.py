@@ -107,7 +107,8 @@ class DemoSeededReplay:
             for name, rb in (("env", self.env), ("demo", self.demo)):
                 if len(rb):
                     rb.dumps(tmp / name)
-            (tmp / "sizes.txt").write_text(f"env {len(self.env)}\ndemo {len(self.demo)}\n")
+            lines = [f"{name} {len(rb)} {rb.storage.max_size}" for name, rb in (("env", self.env), ("demo", self.demo))]
+            (tmp / "sizes.txt").write_text("\n".join(lines) + "\n")
             old = None
             if path.exists():
                 old = path.with_name(f".{path.name}.old")
@@ -121,21 +122,31 @@ class DemoSeededReplay:
             raise
 
     def load(self, path: str | os.PathLike) -> None:
-        """Read buffers written by `save` (the capacities of this object must hold them)."""
+        """Read buffers written by `save` (into buffers of any capacity that holds them)."""
         path = Path(path)
         sizes_file = path / "sizes.txt"
         if not sizes_file.exists():
             old = path.with_name(f".{path.name}.old")
             hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
             raise FileNotFoundError(f"{path} is not a saved DemoSeededReplay: {sizes_file} is missing{hint}")
-        sizes = dict(line.split() for line in sizes_file.read_text().split("\n") if line.strip())
+        sizes = {}
+        for line in sizes_file.read_text().split("\n"):
+            if line.strip():
+                name, n, *cap = line.split()
+                sizes[name] = (int(n), int(cap[0]) if cap else int(n))
         for name, rb in (("env", self.env), ("demo", self.demo)):
-            n = int(sizes.get(name, 0))
+            n, cap = sizes.get(name, (0, 0))
             if n > rb.storage.max_size:
                 raise ValueError(
                     f"{path}: the saved {name} buffer holds {n} transitions, more than this buffer's {rb.storage.max_size}"
                 )
-            if n:
+            if n == 0:
+                continue
+            if cap == rb.storage.max_size:
                 rb.loads(path / name)
+            else:  # TorchRL reads a storage back only at its own size: read it so, then copy its content over
+                tmp = make_buffer(cap)
+                tmp.loads(path / name)
+                rb.extend(tmp.storage[:n])
             if len(rb) != n:
                 raise ValueError(f"{path}: the {name} buffer read back {len(rb)} transitions, the file says {n}")

@@ -7,7 +7,7 @@ surface point, fingers half open) and Adam minimises, per candidate,
     E = w_contact E_contact + w_pen E_pen + w_self L_self + w_table E_table + w_fc E_fc
 
 - E_contact: per finger, the distance to the object's surface of that finger's nearest Q1 contact candidate (the
-  inner-side points of `HandKinematics.contact_index`): every finger touches.
+  inner-side points of `HandKinematics.contact_index`): every finger touches; with `w_palm`, the palm's too.
 - E_pen: the summed depth of hand surface points inside the object (hand into object). Object into hand is covered
   by the density of the hand sample and, finally, by the PyBullet validation.
 - L_self: `HandKinematics.self_collision` (every `self_every` steps; it is the most expensive term).
@@ -21,8 +21,8 @@ The object's signed distance comes from a grid sampled once per object (`crossgr
 that end with at least `min_contact_fingers` fingers within `contact_tolerance`, no hand point deeper than
 `max_penetration` (exact mesh query), L_self <= `max_self_collision` and above the table go on, lowest energy first, to
 the PyBullet validation (`crossgrasp.demos.validate`). The filter's thresholds were set on 256 Shadow candidates on 8
-training objects, all validated: it drops about a quarter of the candidates, of which about 2 % would have passed. Pure torch/numpy:
-no PyBullet here.
+training objects, all validated: it drops about a quarter of the candidates, of which about 2 % would have passed.
+Pure torch/numpy: no PyBullet here.
 
 Example:
     >>> from crossgrasp.hands import load_hand
@@ -80,6 +80,7 @@ class SynthConfig:
             (the table is under them).
         init_closure: the joints start at rest + closing direction x U(range) x the joint's range.
         w_contact, w_pen, w_self, w_table, w_fc: energy weights.
+        w_palm: weight of the palm's contact term (its nearest inner-side candidate touches the surface; 0: off).
         self_every: the self-collision term is evaluated every this many steps.
         fc_length: the length (m) that scales torques against forces in E_fc.
         table_clearance: hand points must stay this high above the table top.

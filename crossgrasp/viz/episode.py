@@ -43,6 +43,7 @@ def _atomic_save(out: Path, save) -> Path:
     os.close(fd)
     try:
         save(tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is an ordinary file
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
