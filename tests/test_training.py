@@ -68,3 +68,13 @@ def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
         _cfg(tmp_path, "sac.batchsize=3")
     with pytest.raises(ValueError, match=r"section\.field=value"):
         _cfg(tmp_path, "nonsense")
+
+
+def test_two_env_processes_collect_for_one_learner(tmp_path):
+    cfg = _cfg(tmp_path, *QUICK, "collector.workers=2", "collector.total_frames=32")
+    trainer = Trainer(cfg)
+    result = trainer.run()
+    assert result["frames"] == 32 and len(trainer.replay.env) == 32 and result["updates"] == 16
+    assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
+    with pytest.raises(ValueError, match=r"multiple of collector\.workers"):
+        _cfg(tmp_path, "collector.workers=3")

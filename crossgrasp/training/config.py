@@ -71,11 +71,26 @@ class DemoSettings:
 
 @dataclasses.dataclass(frozen=True)
 class CollectorSettings:
-    """Collection: frames per batch, total frames, and the backend (one process here; see the training issue)."""
+    """Collection: frames per batch, total frames, episode length, and how many env processes.
+
+    `workers` = 1 collects in the training process (TorchRL `Collector`); more runs that many env processes, each
+    with its own PyBullet world, behind TorchRL's `MultiSyncCollector` (one batch gathers `frames_per_batch` frames
+    from all of them; the policy's weights go to the workers after every batch).
+    """
 
     frames_per_batch: int = 200
     total_frames: int = 10_000
     max_steps: int = 200
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ValueError(f"collector.workers must be >= 1, got {self.workers}")
+        if self.frames_per_batch % self.workers:
+            raise ValueError(
+                f"collector.frames_per_batch ({self.frames_per_batch}) must be a multiple of collector.workers "
+                f"({self.workers})"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,12 +9,14 @@ log alpha), the optimisers, the counters, the RNG states and the replay buffers.
 the counters and every stored transition come back; the episode that was running when the checkpoint was written is
 started anew.
 
-Status: single-process collection; the learned adapter's training beside SAC, evaluation on held-out objects, the
-multi-process and Ray collectors and the `cpu` / `paper` recipes are the rest of the training issue.
+Collection in the training process or in `collector.workers` env processes (`MultiSyncCollector`). Status: the
+learned adapter's training beside SAC, evaluation on held-out objects, the Ray collector and the `cpu` / `paper`
+recipes are the rest of the training issue.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import time
@@ -33,7 +35,7 @@ from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
 
-__all__ = ["Trainer", "stored_keys"]
+__all__ = ["Trainer", "make_train_env", "stored_keys"]
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +46,25 @@ def stored_keys(config: TrainConfig) -> list:
     """What a transition keeps in the replay buffers: the models' inputs, the action, and the next step's."""
     obs = [keys.QPOS, keys.S_KEY, keys.IBS] if config.model.variant == "single" else [keys.S_KEY, keys.IBS]
     return [*obs, "action", *[("next", k) for k in (*obs, *_NEXT)]]
+
+
+def make_train_env(config: TrainConfig, objects, seed: int):
+    """GraspEnv over `objects` behind the full transform chain of a recipe (a module-level factory: worker processes
+    of a multi-process collector build their env with it)."""
+    from torchrl.envs import TransformedEnv
+
+    from crossgrasp.envs import GraspEnv
+    from crossgrasp.envs.grasp_env import EnvConfig
+    from crossgrasp.transforms import grasp_transforms
+
+    o = config.observation
+    spec = load_hand(config.hand)
+    chain = grasp_transforms(
+        spec, ibs=IBSConfig(radius=o.ibs_radius, v=o.ibs_v, num_points=o.ibs_points),
+        num_surface_points=o.num_surface_points, drop_intermediates=True, seed=seed,
+    )  # fmt: skip
+    env_cfg = EnvConfig(max_steps=config.collector.max_steps)
+    return TransformedEnv(GraspEnv(hand=spec, objects=objects, seed=seed, config=env_cfg), chain)
 
 
 class Trainer:
@@ -109,20 +130,25 @@ class Trainer:
         o = self.cfg.observation
         return IBSConfig(radius=o.ibs_radius, v=o.ibs_v, num_points=o.ibs_points)
 
-    def _make_env(self):
-        from torchrl.envs import TransformedEnv
+    def _make_env(self, seed: int | None = None):
+        return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed)
 
-        from crossgrasp.envs import GraspEnv
-        from crossgrasp.envs.grasp_env import EnvConfig
-        from crossgrasp.transforms import grasp_transforms
+    def _collector(self, remaining: int):
+        from torchrl.collectors import Collector, MultiSyncCollector
 
-        cfg = self.cfg
-        chain = grasp_transforms(
-            self.spec, ibs=self._ibs(), num_surface_points=cfg.observation.num_surface_points,
-            drop_intermediates=True, seed=cfg.seed,
-        )  # fmt: skip
-        env_cfg = EnvConfig(max_steps=cfg.collector.max_steps)
-        return TransformedEnv(GraspEnv(hand=self.spec, objects=self.objects, seed=cfg.seed, config=env_cfg), chain)
+        c = self.cfg.collector
+        kwargs = {
+            "frames_per_batch": c.frames_per_batch,
+            "total_frames": remaining,
+            "init_random_frames": max(0, self.cfg.sac.init_random_frames - self.counters["frames"]),
+        }
+        if c.workers == 1:
+            # the actor keeps no recurrent state: no InitTracker needed
+            return Collector(self.env, self.actor, auto_register_policy_transforms=False, **kwargs)
+        # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same episodes
+        base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
+        factories = [functools.partial(make_train_env, self.cfg, self.objects, base + i) for i in range(c.workers)]
+        return MultiSyncCollector(factories, self.actor, **kwargs)
 
     # -- demonstrations --------------------------------------------------------------------------------------------
     def seed_demos(self) -> dict:
@@ -168,7 +194,6 @@ class Trainer:
     # -- the loop --------------------------------------------------------------------------------------------------
     def run(self, *, resume: bool = False) -> dict:
         """Train until `collector.total_frames`; returns the final counters and the last losses."""
-        from torchrl.collectors import Collector
         from torchrl.record.loggers import CSVLogger
 
         cfg = self.cfg
@@ -184,11 +209,7 @@ class Trainer:
         last: dict[str, float] = {}
         if remaining <= 0:
             return {**self.counters, **last}
-        collector = Collector(
-            self.env, self.actor, frames_per_batch=cfg.collector.frames_per_batch, total_frames=remaining,
-            init_random_frames=max(0, cfg.sac.init_random_frames - self.counters["frames"]),
-            auto_register_policy_transforms=False,  # the actor keeps no recurrent state: no InitTracker needed
-        )  # fmt: skip
+        collector = self._collector(remaining)
         bar = None
         if self.progress:
             from tqdm import tqdm
