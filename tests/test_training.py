@@ -78,3 +78,18 @@ def test_two_env_processes_collect_for_one_learner(tmp_path):
     assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
     with pytest.raises(ValueError, match=r"multiple of collector\.workers"):
         _cfg(tmp_path, "collector.workers=3")
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    reason="on the development machine (2 cores, sandboxed network) RayCollector's weight-sync rendezvous "
+    "(torch.distributed TCPStore) times out after 60 s: torch.distributed.DistStoreError; ray 2.61.0, torchrl 0.15.0",
+    strict=False,
+)
+def test_ray_collection_on_a_local_ray_instance(tmp_path):
+    pytest.importorskip("ray")
+    cfg = _cfg(tmp_path, *QUICK, "collector.workers=2", "collector.backend=ray", "collector.total_frames=32")
+    trainer = Trainer(cfg)
+    result = trainer.run()
+    assert result["frames"] == 32 and len(trainer.replay.env) == 32
+    assert torch.isfinite(torch.tensor(result["loss_qvalue"]))

@@ -75,15 +75,21 @@ class CollectorSettings:
 
     `workers` = 1 collects in the training process (TorchRL `Collector`); more runs that many env processes, each
     with its own PyBullet world, behind TorchRL's `MultiSyncCollector` (one batch gathers `frames_per_batch` frames
-    from all of them; the policy's weights go to the workers after every batch).
+    from all of them; the policy's weights go to the workers after every batch). `backend: ray` runs the workers as
+    Ray actors through TorchRL's `RayCollector` instead (the `ray` extra), on the Ray cluster named by `ray_address`
+    or, when it is None, on a local Ray instance started for the run: the way to scale collection out to a cluster.
     """
 
     frames_per_batch: int = 200
     total_frames: int = 10_000
     max_steps: int = 200
     workers: int = 1
+    backend: str = "local"
+    ray_address: str | None = None
 
     def __post_init__(self) -> None:
+        if self.backend not in ("local", "ray"):
+            raise ValueError(f"collector.backend must be 'local' or 'ray', got {self.backend!r}")
         if self.workers < 1:
             raise ValueError(f"collector.workers must be >= 1, got {self.workers}")
         if self.frames_per_batch % self.workers:

@@ -142,12 +142,22 @@ class Trainer:
             "total_frames": remaining,
             "init_random_frames": max(0, self.cfg.sac.init_random_frames - self.counters["frames"]),
         }
-        if c.workers == 1:
+        if c.workers == 1 and c.backend == "local":
             # the actor keeps no recurrent state: no InitTracker needed
             return Collector(self.env, self.actor, auto_register_policy_transforms=False, **kwargs)
         # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same episodes
         base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
         factories = [functools.partial(make_train_env, self.cfg, self.objects, base + i) for i in range(c.workers)]
+        if c.backend == "ray":
+            try:
+                from torchrl.collectors.distributed import RayCollector
+            except ImportError as exc:  # pragma: no cover - depends on the install
+                raise ImportError("collector.backend: ray needs the ray extra: pip install 'crossgrasp[ray]'") from exc
+            init = {"address": c.ray_address} if c.ray_address else {"num_cpus": c.workers, "include_dashboard": False}
+            return RayCollector(
+                factories, self.actor, sync=True, ray_init_config=init, remote_configs={"num_cpus": 1},
+                collector_kwargs={"auto_register_policy_transforms": False}, **kwargs,
+            )  # fmt: skip
         return MultiSyncCollector(factories, self.actor, **kwargs)
 
     # -- demonstrations --------------------------------------------------------------------------------------------
