@@ -22,6 +22,7 @@ import concurrent.futures as cf
 import dataclasses
 import logging
 import multiprocessing as mp
+import os
 import time
 import zlib
 
@@ -140,11 +141,27 @@ def synthesize_object(synth: GraspSynthesizer, validator, asset, opts: SynthOpti
 _WORKER: dict = {}
 
 
-def _worker_init(hand: str | HandSpec, opts: SynthOptions, objects: ObjectSet, root: str, threads: int) -> None:
+def _exit_with_parent(parent: int) -> None:
+    """End this worker process when the parent process is gone (killed): a pool worker otherwise runs on."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _worker_init(
+    hand: str | HandSpec, opts: SynthOptions, objects: ObjectSet, root: str, threads: int, parent: int | None = None
+) -> None:
     import torch
 
     from crossgrasp.demos.validate import GraspValidator
 
+    if parent is not None:
+        _exit_with_parent(parent)
     torch.set_num_threads(threads)
     spec = hand if isinstance(hand, HandSpec) else load_hand(hand)
     _WORKER.update(
@@ -221,7 +238,7 @@ def synthesize_objects(
             ctx = mp.get_context("spawn")
             with cf.ProcessPoolExecutor(
                 workers, mp_context=ctx, initializer=_worker_init,
-                initargs=(spec, opts, objects, str(store.root), threads_per_worker),
+                initargs=(spec, opts, objects, str(store.root), threads_per_worker, os.getpid()),
             ) as pool:  # fmt: skip
                 for fut in cf.as_completed([pool.submit(_worker_run, n) for n in todo]):
                     record(*fut.result())

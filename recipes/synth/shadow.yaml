@@ -3,8 +3,8 @@
 hand: shadow
 objects:
   set: train
-  every: 4        # a spread over the set's families (random_urdfs blobs and the procedural shapes), 316 objects
-  limit: 300
+  every: 2        # a spread over the set's families (random_urdfs blobs and the procedural shapes): 632 objects
+  limit: 600       # ~44 % of objects reach 10 grasps (first 100 done): 600 for >= 200 such objects
 synth:            # crossgrasp.demos.SynthConfig
   batch: 32
   steps: 150
