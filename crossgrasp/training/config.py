@@ -36,6 +36,12 @@ class ObservationSettings:
     ibs_radius: float = 0.18
     num_surface_points: int = 4000
 
+    def ibs(self):
+        """The `IBSConfig` these settings describe."""
+        from crossgrasp.geometry.ibs import IBSConfig
+
+        return IBSConfig(radius=self.ibs_radius, v=self.ibs_v, num_points=self.ibs_points)
+
 
 @dataclasses.dataclass(frozen=True)
 class SACSettings:

@@ -29,7 +29,6 @@ from tensordict import TensorDictBase
 from crossgrasp import keys
 from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
-from crossgrasp.geometry.ibs import IBSConfig
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.provenance import code_version
@@ -60,7 +59,7 @@ def make_train_env(config: TrainConfig, objects, seed: int):
     o = config.observation
     spec = load_hand(config.hand)
     chain = grasp_transforms(
-        spec, ibs=IBSConfig(radius=o.ibs_radius, v=o.ibs_v, num_points=o.ibs_points),
+        spec, ibs=o.ibs(),
         num_surface_points=o.num_surface_points, drop_intermediates=True, seed=seed,
     )  # fmt: skip
     env_cfg = EnvConfig(max_steps=config.collector.max_steps)
@@ -126,10 +125,6 @@ class Trainer:
             full = full.subset(full.names[: self.cfg.object_limit])
         return full
 
-    def _ibs(self) -> IBSConfig:
-        o = self.cfg.observation
-        return IBSConfig(radius=o.ibs_radius, v=o.ibs_v, num_points=o.ibs_points)
-
     def _make_env(self, seed: int | None = None):
         return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed)
 
@@ -171,7 +166,7 @@ class Trainer:
             return {"episodes": 0}
         store = GraspStore(d.store, self.spec.name)
         rec = RecordConfig(
-            grasps_per_object=d.per_object, ibs=self._ibs(), num_surface_points=self.cfg.observation.num_surface_points,
+            grasps_per_object=d.per_object, ibs=self.cfg.observation.ibs(), num_surface_points=self.cfg.observation.num_surface_points,
             seed=self.cfg.seed,
         )  # fmt: skip
         objects = self.objects.subset([n for n in self.objects.names if n in set(store.done())])
