@@ -10,6 +10,8 @@ crossgrasp synth --hand NAME --objects SET [--recipe YAML] [--limit N] [--worker
 crossgrasp demos record --hand NAME [--store DIR] [--episodes N] [--out DIR]   demo buffer + the expert's success rate
 crossgrasp demos gif --hand NAME [--store DIR] [--object NAME] [--out GIF]     a GIF of one demonstration
 crossgrasp train RECIPE.yaml [--resume] [section.field=value ...]   SAC training (recipes/train/)
+crossgrasp evaluate --policy PT --hand NAME [--adapter PT] [--objects SET] [--object-limit N] [--poses ...]
+                                           success rate and mean Q1 on the fixed test poses
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
 """
 
@@ -111,6 +113,17 @@ def build_parser() -> argparse.ArgumentParser:
     tn.add_argument("overrides", nargs="*", help="section.field=value overrides, e.g. collector.total_frames=200")
     tn.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     tn.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    ev = verbs.add_parser("evaluate", help="a policy on the fixed test poses of held-out objects: success rate, Q1")
+    ev.add_argument("--policy", type=Path, required=True, help="a policy file (a training run's policy.pt)")
+    ev.add_argument("--hand", required=True, help="the hand to drive (a name or a YAML)")
+    ev.add_argument("--adapter", type=Path, default=None, help="its learned adapter checkpoint (default: Jacobian)")
+    ev.add_argument("--objects", default="ycb", help="the object set (default: the YCB test objects)")
+    ev.add_argument("--object-limit", type=int, default=None, help="its first N objects")
+    ev.add_argument("--poses", type=int, nargs="*", default=None, help="test pose indices 0..23 (default: all)")
+    ev.add_argument("--max-steps", type=int, default=200)
+    ev.add_argument("--seed", type=int, default=12345)
+    ev.add_argument("--out", type=Path, default=None, help="write the result (with per-episode records) as JSON")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -385,6 +398,32 @@ def _train(args) -> int:
     return 0
 
 
+def _evaluate(args) -> int:
+    import json
+
+    from crossgrasp.adaptation.checkpoint import CheckpointError
+    from crossgrasp.training.evaluate import evaluate_policy_file
+
+    try:
+        result = evaluate_policy_file(
+            str(args.policy), args.hand, adapter=str(args.adapter) if args.adapter else None, objects=args.objects,
+            object_limit=args.object_limit, poses=args.poses, max_steps=args.max_steps, seed=args.seed, progress=True,
+        )  # fmt: skip
+    except (FileNotFoundError, ValueError, CheckpointError) as exc:
+        print(f"error: {exc}")
+        return 2
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(json.dumps(result, indent=1))
+        tmp.replace(args.out)
+    print(
+        f"{result['hand']} on {result['objects']} ({result['episodes']} episodes): success "
+        f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes {result['mean_q1']:.3f}"
+    )
+    return 0
+
+
 def _demos(args) -> int:
     import json
 
@@ -578,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
         return _demos(args)
     if args.verb == "train":
         return _train(args)
+    if args.verb == "evaluate":
+        return _evaluate(args)
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

@@ -1,4 +1,5 @@
-"""SAC training from recipes (crossgrasp.training): the smoke recipe, resume, reproducibility, bad checkpoints."""
+"""SAC training from recipes (crossgrasp.training): the smoke recipe, resume, reproducibility, bad checkpoints, the
+adapter trained beside SAC, periodic evaluation, the policy file, wandb offline logging."""
 
 from __future__ import annotations
 
@@ -7,14 +8,16 @@ from pathlib import Path
 import pytest
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError
+from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
 from crossgrasp.training import Trainer, load_train_config
+from crossgrasp.training.policy import load_policy
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "recipes" / "train" / "smoke.yaml"
 STORE = ROOT / "data" / "grasps"
+ADAPTERS = ROOT / "checkpoints" / "adapters"
 QUICK = ["demos.episodes=0", "collector.total_frames=32", "sac.init_random_frames=8", "objects_from_store=false",
-         "objects=smoke", "hand=allegro"]  # fmt: skip
+         "objects=smoke", "eval.every_frames=0", f"adapter.init={ADAPTERS / 'allegro.pt'}", "hand=allegro"]  # fmt: skip
 
 
 def _cfg(tmp_path, *overrides):
@@ -43,6 +46,7 @@ def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
     again.run(resume=True)
     assert again.counters["frames"] == 48 and again.counters["updates"] == 24
     assert len(again.replay.env) == 48
+    assert again.counters["adapter_updates"] == again.cotrain.step == 12  # the adapter's training resumed too
     assert torch.equal(again.replay.env.storage[:32]["action"], stored["action"])  # no transition lost
     # resuming a finished run does nothing
     done = Trainer(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
@@ -58,7 +62,7 @@ def test_a_seeded_run_is_reproducible(tmp_path):
 
 def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
     Trainer(_cfg(tmp_path, *QUICK)).run()
-    other_hand = Trainer(_cfg(tmp_path, *QUICK[:-1], "hand=rutgers"))
+    other_hand = Trainer(_cfg(tmp_path, *QUICK[:-2], f"adapter.init={ADAPTERS / 'rutgers.pt'}", "hand=rutgers"))
     with pytest.raises(CheckpointError, match="hand 'allegro'"):
         other_hand.run(resume=True)
     (tmp_path / "checkpoint.pt").write_bytes(b"garbage")
@@ -76,6 +80,9 @@ def test_two_env_processes_collect_for_one_learner(tmp_path):
     result = trainer.run()
     assert result["frames"] == 32 and len(trainer.replay.env) == 32 and result["updates"] == 16
     assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
+    asynchronous = Trainer(_cfg(tmp_path / "async", *QUICK, "collector.sync=false"))  # one env process, async
+    result = asynchronous.run()
+    assert result["frames"] == 32 and len(asynchronous.replay.env) == 32 and result["adapter_updates"] == 8
     with pytest.raises(ValueError, match=r"multiple of collector\.workers"):
         _cfg(tmp_path, "collector.workers=3")
 
@@ -88,8 +95,123 @@ def test_two_env_processes_collect_for_one_learner(tmp_path):
 )
 def test_ray_collection_on_a_local_ray_instance(tmp_path):
     pytest.importorskip("ray")
-    cfg = _cfg(tmp_path, *QUICK, "collector.workers=2", "collector.backend=ray", "collector.total_frames=32")
+    cfg = _cfg(
+        tmp_path,
+        *QUICK,
+        "collector.workers=2",
+        "collector.backend=ray",
+        "collector.total_frames=32",
+        "adapter.train=false",
+    )
     trainer = Trainer(cfg)
     result = trainer.run()
     assert result["frames"] == 32 and len(trainer.replay.env) == 32
     assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
+
+
+def _params(module):
+    return torch.cat([p.detach().flatten() for p in module.parameters()])
+
+
+def test_the_adapter_trains_beside_sac_with_its_own_optimiser(tmp_path):
+    trainer = Trainer(_cfg(tmp_path, *QUICK))
+    before = _params(trainer.cotrain.adapter).clone()
+    result = trainer.run()
+    assert result["adapter_updates"] == 8  # 32 frames x 0.25
+    assert torch.isfinite(torch.tensor(result["adapter_loss_point"]))
+    after = _params(trainer.cotrain.adapter)
+    assert not torch.equal(before, after)
+    # no gradient exchange: no SAC optimiser holds an adapter parameter
+    adapter_ids = {id(p) for p in trainer.cotrain.adapter.parameters()}
+    for opt in trainer.optim.values():
+        assert not adapter_ids & {id(p) for g in opt.param_groups for p in g["params"]}
+    # the env acts through the trained adapter, and adapter.pt holds its weights
+    assert trainer.env.transform[-2].adapter.adapter is trainer.cotrain.adapter
+    assert torch.equal(_params(load_adapter(tmp_path / "adapter.pt", trainer.spec)), after)
+
+
+def test_a_frozen_or_jacobian_adapter_is_not_trained_and_ray_refuses_training_it(tmp_path):
+    frozen = Trainer(_cfg(tmp_path / "f", *QUICK, "adapter.train=false"))
+    before = _params(frozen.cotrain.adapter).clone()
+    assert frozen.run()["adapter_updates"] == 0 and torch.equal(_params(frozen.cotrain.adapter), before)
+    jac = Trainer(_cfg(tmp_path / "j", *QUICK, "adapter.kind=jacobian"))
+    assert jac.cotrain is None and jac.run()["frames"] == 32
+    with pytest.raises(CheckpointError, match=r"adapter\.kind"):  # the learned run's checkpoint does not fit
+        Trainer(_cfg(tmp_path / "f", *QUICK, "adapter.kind=jacobian")).run(resume=True)
+    with pytest.raises(ValueError, match="ray cannot train the adapter"):
+        _cfg(tmp_path, "collector.backend=ray")
+
+
+def test_periodic_evaluation_and_the_policy_file(tmp_path):
+    import json
+
+    overrides = [*QUICK, "eval.every_frames=16", "eval.objects=smoke", "eval.poses=[0, 7]", "eval.max_steps=6"]
+    trainer = Trainer(_cfg(tmp_path, *overrides))
+    trainer.run()
+    history = json.loads((tmp_path / "eval.json").read_text())["history"]
+    assert [h["frames"] for h in history] == [16, 32]
+    assert all(h["episodes"] == 2 and h["mean_steps"] == 6 for h in history)  # 1 object x 2 poses, capped at 6
+    # the policy file rebuilds the same deterministic actor, here and for another hand
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    obs = trainer.eval_env.reset()  # (the collector closed the training env)
+    actor = load_policy(tmp_path / "policy.pt", "allegro", example=obs)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.allclose(actor(obs.clone())["action"], trainer.actor(obs.clone())["action"])
+    (tmp_path / "broken.pt").write_bytes(b"nope")
+    with pytest.raises(CheckpointError, match="unreadable policy"):
+        load_policy(tmp_path / "broken.pt", "allegro")
+
+
+def _child_output(module, queue, inputs, done):
+    with torch.no_grad():
+        queue.put(module(*inputs).tolist())  # builds this process's cache of the folded inference weights
+        done.wait()  # the parent changes the weights in place meanwhile
+        queue.put(module(*inputs).tolist())  # plain lists: a tensor's storage would die with this process
+
+
+def test_env_processes_see_the_adapter_updates_through_shared_memory(tmp_path):
+    import torch.multiprocessing as mp
+
+    from crossgrasp.hands import load_hand
+    from crossgrasp.training.adapter import CoTrainedAdapter
+    from crossgrasp.training.config import AdapterSettings
+
+    spec = load_hand("allegro")
+    cot = CoTrainedAdapter(spec, AdapterSettings(init=str(ADAPTERS / "allegro.pt"), train=False), seed=0)
+    module = cot.module(shared=True)
+    q = torch.tensor(spec.rest_pose, dtype=torch.float32)[None]
+    inputs = (q, cot.kin.key_points(q), torch.full((1, spec.num_fingers, 2, 3), 0.002))
+    with torch.no_grad():
+        old = module(*inputs).clone()
+    ctx = mp.get_context("spawn")
+    queue, done = ctx.Queue(), ctx.Event()
+    child = ctx.Process(target=_child_output, args=(module, queue, inputs, done))
+    child.start()
+    try:
+        assert torch.allclose(torch.tensor(queue.get(timeout=120)), old, atol=1e-6)
+        with torch.no_grad():  # what an adapter update does: in place, then the generation
+            for p in cot.adapter.parameters():
+                p.mul_(0.5)
+            cot.generation += 1
+            mine = module(*inputs)
+        done.set()
+        theirs = torch.tensor(queue.get(timeout=60))
+    finally:
+        child.join(timeout=60)
+        if child.is_alive():
+            child.kill()
+    assert not torch.allclose(mine, old)
+    assert torch.allclose(theirs, mine, atol=1e-6)
+
+
+def test_the_cpu_and_paper_recipes_state_their_scales():
+    paper = load_train_config(ROOT / "recipes" / "train" / "paper.yaml")
+    assert (paper.observation.ibs_v, paper.observation.ibs_points) == (20, 4096)
+    assert paper.collector.total_frames * paper.sac.updates_per_frame == 800_000
+    assert (paper.replay.env_capacity, paper.replay.demo_capacity, paper.replay.memmap) == (100_000, 50_000, True)
+    cpu = load_train_config(ROOT / "recipes" / "train" / "cpu.yaml")
+    assert cpu.adapter.trained and cpu.eval.every_frames > 0 and cpu.demos.episodes > 0
+    # its stated budget: ~53 KiB per transition at 512 IBS points, both buffers in RAM well under this machine's 24 GiB
+    assert cpu.observation.ibs_points == 512
+    assert (cpu.replay.env_capacity + cpu.replay.demo_capacity) * 53 * 1024 < 6 * 2**30

@@ -81,6 +81,7 @@ from crossgrasp.hands.spec import HandSpec
 # the names moved to requests / contacts / losses stay importable from here
 __all__ = [
     "COLLISION_THRESHOLD",
+    "AdapterUpdate",
     "FingerKeyPoints",
     "RequestPool",
     "Requests",
@@ -126,6 +127,77 @@ class TrainSettings:
         """Cosine decay from `lr` to `lr_final` over `updates`."""
         t = min(step / max(self.updates, 1), 1.0)
         return self.lr_final + 0.5 * (self.lr - self.lr_final) * (1 + math.cos(math.pi * t))
+
+
+class AdapterUpdate:
+    """One optimiser step of a `LearnedAdapter` on a batch of requests: the loop body of `train_adapter`, and the
+    adapter's update when it is trained beside SAC (`crossgrasp.training`).
+
+    L_point on the batch; every `cfg.self_collision_every` steps also L_self on `cfg.self_collision_batch` contact
+    requests drawn from `bank` (with `gen`): in the same step ("shared") or in a second step with its own AdamW state
+    ("separate", see the module docstring). The learning rate follows `cfg.lr_at(step)`.
+
+    Attributes:
+        opt, opt_self: the two AdamW optimisers (their states go into checkpoints).
+    """
+
+    def __init__(
+        self,
+        adapter: LearnedAdapter,
+        kin: HandKinematics,
+        fk: FingerKeyPoints,
+        cfg: TrainSettings,
+        gen: torch.Generator,
+        bank: tuple[torch.Tensor, torch.Tensor] | None,
+        start_step: int = 0,
+    ) -> None:
+        self.adapter, self.kin, self.fk, self.cfg, self.gen, self.bank = adapter, kin, fk, cfg, gen, bank
+        lr = cfg.lr_at(start_step)
+        self.opt = torch.optim.AdamW(adapter.parameters(), lr=lr, weight_decay=cfg.weight_decay, fused=True)
+        self.opt_self = torch.optim.AdamW(adapter.parameters(), lr=lr, weight_decay=0.0, fused=True)
+
+    def __call__(self, req: Requests, step: int) -> tuple[Requests, torch.Tensor, float, float | None]:
+        """One step at `step` (the schedule's position). Returns the batch as used (with the contact requests
+        appended in "shared" mode), the per-key-point miss, L_point (m^2) and L_self (m; None when not evaluated)."""
+        cfg, kin, fk, gen, bank, adapter = self.cfg, self.kin, self.fk, self.gen, self.bank, self.adapter
+        with_self = bank is not None and cfg.self_collision_every > 0 and step % cfg.self_collision_every == 0
+        separate = cfg.self_collision_optimizer == "separate"
+        n = cfg.self_collision_batch
+        if with_self and not separate:  # the contact requests go after the batch; L_self is evaluated on them only
+            req = cat_requests(req, contact_requests(kin, fk, bank[0], bank[1], n, gen, max_joint=cfg.max_joint))
+        dq = adapter(req.qpos, req.key_points, req.displacement)
+        miss = point_error(fk, req, dq)
+        L_point = point_loss(fk, req, dq, policy_weight=cfg.policy_weight, miss=miss)
+        lr = cfg.lr_at(step)
+        for group in self.opt.param_groups:
+            group["lr"] = lr
+        self.opt.zero_grad(set_to_none=True)
+        # the losses are in m^2 (~1e-6) and m: scale them to O(1) gradients for the clip (Adam is scale-invariant)
+        unit = cfg.max_keypoint**2
+        L_self_value = None
+        if with_self and not separate:
+            L_self = self_collision_loss(kin, req.qpos[-n:], dq[-n:])
+            L_self_value = float(L_self.detach())
+            ((L_point + cfg.self_collision_weight * L_self) / unit).backward()
+        else:
+            (L_point / unit).backward()
+        if cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(adapter.parameters(), cfg.grad_clip)
+        self.opt.step()
+        if with_self and separate:  # its own Adam state: the barrier's large gradients do not scale the tracking steps
+            creq = contact_requests(kin, fk, bank[0], bank[1], n, gen, max_joint=cfg.max_joint)
+            cdq = adapter(creq.qpos, creq.key_points, creq.displacement)
+            cL_point = point_loss(fk, creq, cdq)
+            L_self = self_collision_loss(kin, creq.qpos, cdq)
+            L_self_value = float(L_self.detach())
+            for group in self.opt_self.param_groups:
+                group["lr"] = lr
+            self.opt_self.zero_grad(set_to_none=True)
+            ((cL_point + cfg.self_collision_weight * L_self) / unit).backward()
+            if cfg.grad_clip > 0:
+                nn.utils.clip_grad_norm_(adapter.parameters(), cfg.grad_clip)
+            self.opt_self.step()
+        return req, miss, float(L_point.detach()), L_self_value
 
 
 def _as_kinematics(kin_or_spec: HandKinematics | HandSpec) -> HandKinematics:
@@ -236,12 +308,6 @@ def train_adapter(
         with torch.no_grad():
             adapter.set_key_point_stats(kin.key_points(kin.random_pose(4096, stats_gen)))
     adapter = adapter.to(kin.lower.dtype).train()
-    opt = torch.optim.AdamW(adapter.parameters(), lr=cfg.lr_at(step), weight_decay=cfg.weight_decay, fused=True)
-    opt_self = torch.optim.AdamW(adapter.parameters(), lr=cfg.lr_at(step), weight_decay=0.0, fused=True)
-    if opt_state is not None:
-        opt.load_state_dict(opt_state)
-    if opt_self_state is not None:
-        opt_self.load_state_dict(opt_self_state)
     sample_kw = {
         "reachable_fraction": cfg.reachable_fraction,
         "max_joint": cfg.max_joint,
@@ -271,13 +337,19 @@ def train_adapter(
             else:
                 bank = (starts, steps)
 
+    updater = AdapterUpdate(adapter, kin, fk, cfg, gen, bank, start_step=step)
+    if opt_state is not None:
+        updater.opt.load_state_dict(opt_state)
+    if opt_self_state is not None:
+        updater.opt_self.load_state_dict(opt_self_state)
+
     def save() -> None:
         train = {
             "step": step,
             "elapsed_s": elapsed,
             "history": history,
-            "optimizer": opt.state_dict(),
-            "optimizer_self": opt_self.state_dict(),
+            "optimizer": updater.opt.state_dict(),
+            "optimizer_self": updater.opt_self.state_dict(),
             "rng": gen.get_state(),
             "settings": asdict(cfg),
             "pool": pool.state_dict() if pool is not None else None,
@@ -298,44 +370,12 @@ def train_adapter(
     t_start = time.perf_counter() - elapsed
     while step < cfg.updates:
         req = pool.draw(cfg.batch) if pool is not None else sample_requests(kin, cfg.batch, gen, fk=fk, **sample_kw)
-        with_self = bank is not None and cfg.self_collision_every > 0 and step % cfg.self_collision_every == 0
-        separate = cfg.self_collision_optimizer == "separate"
-        if with_self and not separate:  # the contact requests go after the batch; L_self is evaluated on them only
-            n = cfg.self_collision_batch
-            req = cat_requests(req, contact_requests(kin, fk, bank[0], bank[1], n, gen, max_joint=cfg.max_joint))
-        dq = adapter(req.qpos, req.key_points, req.displacement)
-        miss = point_error(fk, req, dq)
-        L_point = point_loss(fk, req, dq, policy_weight=cfg.policy_weight, miss=miss)
-        for group in opt.param_groups:
-            group["lr"] = cfg.lr_at(step)
-        opt.zero_grad(set_to_none=True)
-        # the losses are in m^2 (~1e-6) and m: scale them to O(1) gradients for the clip (Adam is scale-invariant)
-        unit = cfg.max_keypoint**2
-        if with_self and not separate:
-            L_self = self_collision_loss(kin, req.qpos[-n:], dq[-n:])
-            window["self"].append(float(L_self.detach()))
-            ((L_point + cfg.self_collision_weight * L_self) / unit).backward()
-        else:
-            (L_point / unit).backward()
-        if cfg.grad_clip > 0:
-            nn.utils.clip_grad_norm_(adapter.parameters(), cfg.grad_clip)
-        opt.step()
-        if with_self and separate:  # its own Adam state: the barrier's large gradients do not scale the tracking steps
-            creq = contact_requests(kin, fk, bank[0], bank[1], cfg.self_collision_batch, gen, max_joint=cfg.max_joint)
-            cdq = adapter(creq.qpos, creq.key_points, creq.displacement)
-            cL_point = point_loss(fk, creq, cdq)
-            L_self = self_collision_loss(kin, creq.qpos, cdq)
-            window["self"].append(float(L_self.detach()))
-            for group in opt_self.param_groups:
-                group["lr"] = cfg.lr_at(step)
-            opt_self.zero_grad(set_to_none=True)
-            ((cL_point + cfg.self_collision_weight * L_self) / unit).backward()
-            if cfg.grad_clip > 0:
-                nn.utils.clip_grad_norm_(adapter.parameters(), cfg.grad_clip)
-            opt_self.step()
+        req, miss, L_point, L_self = updater(req, step)
+        if L_self is not None:
+            window["self"].append(L_self)
         step += 1
         elapsed = time.perf_counter() - t_start
-        window["point"].append(float(L_point.detach()))
+        window["point"].append(L_point)
         if step % log_every == 0 or step == cfg.updates:
             with torch.no_grad():
                 r = req.reachable

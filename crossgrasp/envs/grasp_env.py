@@ -220,6 +220,16 @@ class GraspEnv(EnvBase):
             raise ValueError("queue_episode: the hand pose or the joints have non-finite entries")
         self._queued = (object_name, T, np.clip(q, self.spec.lower, self.spec.upper))
 
+    def set_test_episode(self, index: int) -> None:
+        """split="test": the next reset runs test episode `index` (object `index // 24`, fixed pose `index % 24`);
+        the episodes after it follow in order."""
+        if self.split != "test":
+            raise ValueError("set_test_episode needs split='test'")
+        total = len(self.objects) * 24
+        if not 0 <= int(index) < total:
+            raise ValueError(f"test episode {index} out of range: {len(self.objects)} objects x 24 poses = {total}")
+        self._episode = int(index)
+
     def _choose_episode(self) -> tuple[str, np.ndarray, np.ndarray]:
         """(object name, hand frame pose (4, 4), initial joints (C,)) of the next episode."""
         names = self.objects.names

@@ -16,9 +16,12 @@ import yaml
 from crossgrasp.models import ModelConfig
 
 __all__ = [
+    "AdapterSettings",
     "CheckpointSettings",
     "CollectorSettings",
     "DemoSettings",
+    "EvalSettings",
+    "LogSettings",
     "ObservationSettings",
     "ReplaySettings",
     "SACSettings",
@@ -84,12 +87,18 @@ class CollectorSettings:
     from all of them; the policy's weights go to the workers after every batch). `backend: ray` runs the workers as
     Ray actors through TorchRL's `RayCollector` instead (the `ray` extra), on the Ray cluster named by `ray_address`
     or, when it is None, on a local Ray instance started for the run: the way to scale collection out to a cluster.
+
+    `sync: false` collects asynchronously in `workers` env processes (`MultiAsyncCollector`, also with one worker):
+    the envs keep stepping while the learner updates, each batch comes from whichever worker is ready, acting with
+    the weights of the moment (the policy is read from shared memory). On two cores, one env process beside the
+    learner is the fastest layout (benchmarks/bench_training.py).
     """
 
     frames_per_batch: int = 200
     total_frames: int = 10_000
     max_steps: int = 200
     workers: int = 1
+    sync: bool = True
     backend: str = "local"
     ray_address: str | None = None
 
@@ -103,6 +112,81 @@ class CollectorSettings:
                 f"collector.frames_per_batch ({self.frames_per_batch}) must be a multiple of collector.workers "
                 f"({self.workers})"
             )
+
+
+@dataclasses.dataclass(frozen=True)
+class AdapterSettings:
+    """The action adapter, and its training beside SAC (../shared/PAPER_FACTS.md section 1: simultaneously, its own
+    optimiser, no gradient exchange with the policy).
+
+    Attributes:
+        kind: "learned" (a `LearnedAdapter`, the paper's) or "jacobian" (the damped least-squares adapter: nothing to
+            train, the policy learns alone).
+        init: a `LearnedAdapter` checkpoint to start from (e.g. ``checkpoints/adapters/shadow.pt``); None trains one
+            from scratch.
+        train: train the learned adapter beside SAC (False keeps `init` frozen).
+        updates_per_frame: adapter updates per collected env frame (the paper: as many as SAC's).
+        replay_fraction: the share of each adapter batch made of the policy's own replayed actions (policy-side key
+            point displacements at the states it visited, unreachable in general: weighted as policy-like requests);
+            the rest are the self-supervised requests of `crossgrasp.adaptation.train`.
+        network: `LearnedAdapter` keyword arguments for a fresh adapter (hidden, structure, ...).
+        settings: `crossgrasp.adaptation.TrainSettings` fields (batch, lr, lr_final, self_collision_every,
+            contact_bank, ...); its `updates` sets the length of the learning-rate schedule.
+    """
+
+    kind: str = "learned"
+    init: str | None = None
+    train: bool = True
+    updates_per_frame: float = 1.0
+    replay_fraction: float = 0.25
+    network: dict = dataclasses.field(default_factory=dict)
+    settings: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("learned", "jacobian"):
+            raise ValueError(f"adapter.kind must be 'learned' or 'jacobian', got {self.kind!r}")
+        if not 0.0 <= self.replay_fraction <= 1.0:
+            raise ValueError(f"adapter.replay_fraction must be in [0, 1], got {self.replay_fraction}")
+        if self.updates_per_frame < 0:
+            raise ValueError(f"adapter.updates_per_frame must be >= 0, got {self.updates_per_frame}")
+
+    @property
+    def trained(self) -> bool:
+        return self.kind == "learned" and self.train and self.updates_per_frame > 0
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalSettings:
+    """Periodic evaluation on held-out objects: the deterministic policy on fixed test poses.
+
+    Attributes:
+        every_frames: evaluate after every this many collected frames (0: never during training).
+        objects: the held-out object set (never trained on: the YCB test set by default).
+        object_limit: its first N objects (None: all).
+        poses: indices into the 24 fixed test poses per object (3 elevations x 8 azimuths); None: all 24.
+        max_steps: the evaluation episode cap.
+        seed: the eval env's seed (its stop draws).
+    """
+
+    every_frames: int = 0
+    objects: str = "ycb"
+    object_limit: int | None = 4
+    poses: tuple[int, ...] | None = (0, 3, 9, 14, 18, 23)
+    max_steps: int = 200
+    seed: int = 12345
+
+
+@dataclasses.dataclass(frozen=True)
+class LogSettings:
+    """Where the scalars go: TorchRL loggers. `csv` always; `wandb` (offline unless `wandb_mode: online`)."""
+
+    wandb: bool = False
+    wandb_mode: str = "offline"
+    wandb_project: str = "crossgrasp"
+
+    def __post_init__(self) -> None:
+        if self.wandb_mode not in ("offline", "online", "disabled"):
+            raise ValueError(f"log.wandb_mode must be offline, online or disabled, got {self.wandb_mode!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,6 +206,7 @@ class TrainConfig:
     objects_from_store: bool = False
     object_limit: int | None = None
     seed: int = 0
+    threads: int | None = 1  # torch threads of the learner (None: torch's default); 2 were slower than 1 here
     observation: ObservationSettings = dataclasses.field(default_factory=ObservationSettings)
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     sac: SACSettings = dataclasses.field(default_factory=SACSettings)
@@ -129,6 +214,17 @@ class TrainConfig:
     demos: DemoSettings = dataclasses.field(default_factory=DemoSettings)
     collector: CollectorSettings = dataclasses.field(default_factory=CollectorSettings)
     checkpoint: CheckpointSettings = dataclasses.field(default_factory=CheckpointSettings)
+    adapter: AdapterSettings = dataclasses.field(default_factory=AdapterSettings)
+    eval: EvalSettings = dataclasses.field(default_factory=EvalSettings)
+    log: LogSettings = dataclasses.field(default_factory=LogSettings)
+
+    def __post_init__(self) -> None:
+        if self.adapter.trained and self.collector.backend == "ray":
+            raise ValueError(
+                "collector.backend: ray cannot train the adapter beside SAC (its weights reach local env processes "
+                "through shared memory, not Ray actors): set adapter.train: false (a frozen adapter.init) or "
+                "collector.backend: local"
+            )
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -138,6 +234,7 @@ _SECTIONS = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
 _NESTED = {
     "observation": ObservationSettings, "model": ModelConfig, "sac": SACSettings, "replay": ReplaySettings,
     "demos": DemoSettings, "collector": CollectorSettings, "checkpoint": CheckpointSettings,
+    "adapter": AdapterSettings, "eval": EvalSettings, "log": LogSettings,
 }  # fmt: skip
 
 

@@ -9,16 +9,24 @@ log alpha), the optimisers, the counters, the RNG states and the replay buffers.
 the counters and every stored transition come back; the episode that was running when the checkpoint was written is
 started anew.
 
-Collection in the training process or in `collector.workers` env processes (`MultiSyncCollector`). Status: the
-learned adapter's training beside SAC, evaluation on held-out objects, the Ray collector and the `cpu` / `paper`
-recipes are the rest of the training issue.
+Beside SAC, the learned adapter is trained with its own optimiser (`crossgrasp.training.adapter`), `adapter.
+updates_per_frame` updates per frame; every `eval.every_frames` frames the deterministic policy is evaluated on
+held-out objects (`crossgrasp.training.evaluate`: success rate, mean Q1 of the successes), logged, and kept in
+`eval.json`. Scalars go to TorchRL's `CSVLogger` and, when `log.wandb`, its `WandbLogger` (offline by default). Each
+checkpoint also writes `policy.pt` (the actor alone, `crossgrasp.training.policy`) and `adapter.pt` (a standard adapter
+checkpoint) for evaluation, transfer and the demo.
+
+Collection in the training process, in `collector.workers` env processes (`MultiSyncCollector`), or on Ray actors
+(`RayCollector`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -27,14 +35,16 @@ import torch
 from tensordict import TensorDictBase
 
 from crossgrasp import keys
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save
+from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, save_adapter
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.provenance import code_version
-from crossgrasp.training.config import TrainConfig
+from crossgrasp.training.config import ObservationSettings, TrainConfig
+from crossgrasp.training.evaluate import evaluate_policy, test_episodes
+from crossgrasp.training.policy import save_policy
 
-__all__ = ["Trainer", "make_train_env", "stored_keys"]
+__all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]
 
 log = logging.getLogger(__name__)
 
@@ -43,27 +53,38 @@ _NEXT = ("reward", "done", "terminated", "truncated")
 
 def stored_keys(config: TrainConfig) -> list:
     """What a transition keeps in the replay buffers: the models' inputs, the action, and the next step's."""
-    obs = [keys.QPOS, keys.S_KEY, keys.IBS] if config.model.variant == "single" else [keys.S_KEY, keys.IBS]
+    obs = [keys.QPOS, keys.S_KEY, keys.IBS]  # qpos: the single variant's input, and the adapter's requests
     return [*obs, "action", *[("next", k) for k in (*obs, *_NEXT)]]
 
 
-def make_train_env(config: TrainConfig, objects, seed: int):
-    """GraspEnv over `objects` behind the full transform chain of a recipe (a module-level factory: worker processes
-    of a multi-process collector build their env with it)."""
+def make_grasp_env(
+    hand, observation: ObservationSettings, objects, seed: int, *, adapter=None, split: str = "train",
+    max_steps: int = 200,
+):  # fmt: skip
+    """GraspEnv over `objects` behind the full transform chain with `observation`'s settings (IBS, hand cloud) and
+    `adapter` as the AdapterTransform's module (the Jacobian adapter when None)."""
     from torchrl.envs import TransformedEnv
 
     from crossgrasp.envs import GraspEnv
     from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.transforms import grasp_transforms
 
-    o = config.observation
-    spec = load_hand(config.hand)
+    spec = load_hand(hand) if isinstance(hand, str) else hand
     chain = grasp_transforms(
-        spec, ibs=o.ibs(),
-        num_surface_points=o.num_surface_points, drop_intermediates=True, seed=seed,
+        spec, ibs=observation.ibs(), num_surface_points=observation.num_surface_points, drop_intermediates=True,
+        seed=seed, adapter=adapter,
     )  # fmt: skip
-    env_cfg = EnvConfig(max_steps=config.collector.max_steps)
-    return TransformedEnv(GraspEnv(hand=spec, objects=objects, seed=seed, config=env_cfg), chain)
+    env = GraspEnv(hand=spec, objects=objects, split=split, seed=seed, config=EnvConfig(max_steps=max_steps))
+    return TransformedEnv(env, chain)
+
+
+def make_train_env(config: TrainConfig, objects, seed: int, adapter=None, split: str = "train", max_steps=None):
+    """`make_grasp_env` for a recipe (a module-level factory: worker processes of a multi-process collector build
+    their env with it)."""
+    return make_grasp_env(
+        config.hand, config.observation, objects, seed, adapter=adapter, split=split,
+        max_steps=max_steps or config.collector.max_steps,
+    )  # fmt: skip
 
 
 class Trainer:
@@ -82,7 +103,18 @@ class Trainer:
         np.random.seed(config.seed)
         self.spec = load_hand(config.hand)
         self.objects = self._objects()
+        self.cotrain = None
+        if config.adapter.kind == "learned":
+            from crossgrasp.training.adapter import CoTrainedAdapter
+
+            self.cotrain = CoTrainedAdapter(self.spec, config.adapter, config.seed, progress=progress)
+        if config.threads is not None:
+            torch.set_num_threads(config.threads)
+        c = config.collector
+        multi = c.workers > 1 or c.backend == "ray" or not c.sync
+        self.adapter_module = None if self.cotrain is None else self.cotrain.module(shared=multi)
         self.env = self._make_env()
+        self.eval_env = None
         self.actor = make_actor(self.spec, config.model)
         self.critic = make_critic(self.spec, config.model)
         with torch.no_grad():  # materialise lazy shapes on one observation
@@ -104,7 +136,11 @@ class Trainer:
         self.replay = DemoSeededReplay(
             rp.env_capacity, rp.demo_capacity, seed=config.seed, memmap_dir=self.out / "memmap" if rp.memmap else None
         )
-        self.counters = {"frames": 0, "updates": 0, "episodes": 0, "successes": 0, "demo_transitions": 0}
+        self.counters = {
+            "frames": 0, "updates": 0, "adapter_updates": 0, "episodes": 0, "successes": 0, "demo_transitions": 0,
+            "train_seconds": 0.0,
+        }  # fmt: skip
+        self.evals: list[dict] = []
         self.keys = stored_keys(config)
 
     # -- construction ----------------------------------------------------------------------------------------------
@@ -126,10 +162,10 @@ class Trainer:
         return full
 
     def _make_env(self, seed: int | None = None):
-        return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed)
+        return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed, self.adapter_module)
 
     def _collector(self, remaining: int):
-        from torchrl.collectors import Collector, MultiSyncCollector
+        from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 
         c = self.cfg.collector
         kwargs = {
@@ -137,12 +173,15 @@ class Trainer:
             "total_frames": remaining,
             "init_random_frames": max(0, self.cfg.sac.init_random_frames - self.counters["frames"]),
         }
-        if c.workers == 1 and c.backend == "local":
+        if c.workers == 1 and c.backend == "local" and c.sync:
             # the actor keeps no recurrent state: no InitTracker needed
             return Collector(self.env, self.actor, auto_register_policy_transforms=False, **kwargs)
         # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same episodes
         base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
-        factories = [functools.partial(make_train_env, self.cfg, self.objects, base + i) for i in range(c.workers)]
+        factories = [
+            functools.partial(make_train_env, self.cfg, self.objects, base + i, self.adapter_module)
+            for i in range(c.workers)
+        ]
         if c.backend == "ray":
             try:
                 from torchrl.collectors.distributed import RayCollector
@@ -153,6 +192,8 @@ class Trainer:
                 factories, self.actor, sync=True, ray_init_config=init, remote_configs={"num_cpus": 1},
                 collector_kwargs={"auto_register_policy_transforms": False}, **kwargs,
             )  # fmt: skip
+        if not c.sync:
+            return MultiAsyncCollector(factories, self.actor, **kwargs)
         return MultiSyncCollector(factories, self.actor, **kwargs)
 
     # -- demonstrations --------------------------------------------------------------------------------------------
@@ -194,7 +235,40 @@ class Trainer:
             opt.step()
         self.updater.step()
         self.counters["updates"] += 1
-        return {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+        figures = {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+        if self.cotrain is not None and self.cfg.adapter.trained:
+            credit = self.counters["frames"] * self.cfg.adapter.updates_per_frame - self.counters["adapter_updates"]
+            for _ in range(int(credit)):
+                figures.update(self.cotrain.update(batch))
+                self.counters["adapter_updates"] += 1
+        return figures
+
+    # -- evaluation ------------------------------------------------------------------------------------------------
+    def evaluate(self) -> dict:
+        """The deterministic policy on the held-out episodes of `eval` (kept in `self.evals` and eval.json)."""
+        from crossgrasp.objects import load_object_set
+
+        e = self.cfg.eval
+        if self.eval_env is None:
+            objects = load_object_set(e.objects)
+            if e.object_limit is not None:
+                objects = objects.subset(objects.names[: e.object_limit])
+            self.eval_env = make_train_env(
+                self.cfg, objects, e.seed, self.adapter_module, split="test", max_steps=e.max_steps
+            )
+        episodes = test_episodes(len(self.eval_env.base_env.objects), e.poses)
+        self.actor.eval()
+        t0 = time.perf_counter()
+        result = evaluate_policy(self.actor, self.eval_env, episodes, progress=self.progress, desc="eval")
+        self.actor.train()
+        entry = {
+            "frames": self.counters["frames"], "updates": self.counters["updates"],
+            "train_seconds": self.counters["train_seconds"], "eval_seconds": time.perf_counter() - t0,
+            **{k: v for k, v in result.items() if k != "records"},
+        }  # fmt: skip
+        self.evals.append(entry)
+        _atomic_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
+        return entry
 
     # -- the loop --------------------------------------------------------------------------------------------------
     def run(self, *, resume: bool = False) -> dict:
@@ -210,7 +284,9 @@ class Trainer:
             stats = self.seed_demos()
             (self.out / "demos.json").write_text(json.dumps({k: v for k, v in stats.items() if k != "per_object"}))
         remaining = cfg.collector.total_frames - self.counters["frames"]
-        logger = CSVLogger(exp_name="log", log_dir=str(self.out))
+        loggers = [CSVLogger(exp_name="log", log_dir=str(self.out))]
+        if cfg.log.wandb:
+            loggers.append(self._wandb())
         last: dict[str, float] = {}
         if remaining <= 0:
             return {**self.counters, **last}
@@ -220,7 +296,8 @@ class Trainer:
             from tqdm import tqdm
 
             bar = tqdm(total=cfg.collector.total_frames, initial=self.counters["frames"], desc="train", unit="frame")
-        t_ckpt = time.monotonic()
+        t_ckpt = t_last = time.monotonic()
+        every = cfg.eval.every_frames
         try:
             for batch in collector:
                 data = batch.reshape(-1)
@@ -229,16 +306,27 @@ class Trainer:
                 self.counters["frames"] += len(data)
                 credit = self.counters["frames"] * cfg.sac.updates_per_frame - self.counters["updates"]
                 for _ in range(int(credit)):
-                    last = self.update()
+                    last.update(self.update())
                 collector.update_policy_weights_()
+                now = time.monotonic()
+                self.counters["train_seconds"] += now - t_last
+                t_last = now
                 step = self.counters["frames"]
-                for k, v in {**last, **self.counters}.items():
-                    logger.log_scalar(k, float(v), step=step)
+                scalars = {**last, **self.counters}
+                if every and step // every > (step - len(data)) // every:
+                    ev = self.evaluate()
+                    scalars.update({f"eval_{k}": ev[k] for k in ("success_rate", "mean_q1", "stop_rate", "mean_steps")})
+                    t_last = time.monotonic()  # evaluation time is not training time
+                for lg in loggers:
+                    for k, v in scalars.items():
+                        lg.log_scalar(k, float(v), step=step)
                 if bar is not None:
                     bar.update(len(data))
+                    ev = self.evals[-1] if self.evals else {}
                     bar.set_postfix(
                         upd=self.counters["updates"], eps=self.counters["episodes"], succ=self.counters["successes"],
                         q=f"{last.get('loss_qvalue', float('nan')):.3g}",
+                        eval=f"{ev.get('success_rate', float('nan')):.2f}",
                     )  # fmt: skip
                 if time.monotonic() - t_ckpt >= cfg.checkpoint.every_seconds:
                     self.save()
@@ -247,8 +335,19 @@ class Trainer:
             collector.shutdown()
             if bar is not None:
                 bar.close()
+            for lg in loggers[1:]:
+                lg.experiment.finish()
         self.save()
         return {**self.counters, **last}
+
+    def _wandb(self):
+        from torchrl.record.loggers import WandbLogger
+
+        lg = self.cfg.log
+        return WandbLogger(
+            exp_name=self.out.name, save_dir=str(self.out), project=lg.wandb_project, mode=lg.wandb_mode,
+            config=self.cfg.as_dict(),
+        )  # fmt: skip
 
     def _count_episodes(self, data: TensorDictBase) -> None:
         done = data.get(("next", "done")).reshape(-1)
@@ -266,15 +365,25 @@ class Trainer:
             "loss": self.loss.state_dict(),
             "optim": {k: o.state_dict() for k, o in self.optim.items()},
             "counters": dict(self.counters),
+            "adapter": None if self.cotrain is None else self.cotrain.state_dict(),
+            "evals": list(self.evals),
             "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "env": self.env.base_env.rng},
             "replay_sizes": {"env": len(self.replay.env), "demo": len(self.replay.demo)},
             "transition_bytes": transition_bytes(self.replay.env.storage[:1]) if len(self.replay.env) else 0,
         }
 
     def save(self) -> None:
-        """Replay buffers first, then the checkpoint that names their sizes (both written atomically)."""
+        """Replay buffers first, then the checkpoint that names their sizes (both written atomically); then the
+        policy and the adapter as files of their own."""
         self.replay.save(self.out / "replay")
         atomic_torch_save(self.state(), self.out / "checkpoint.pt")
+        meta = {"hand": self.spec.name, "counters": dict(self.counters), "recipe": self.cfg.as_dict()}
+        if self.evals:
+            meta["last_eval"] = self.evals[-1]
+        obs = dataclasses.asdict(self.cfg.observation)
+        save_policy(self.out / "policy.pt", self.actor, self.cfg.model, observation=obs, meta=meta)
+        if self.cotrain is not None:
+            save_adapter(self.out / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
 
     def load(self) -> None:
         """Restore from `out/checkpoint.pt` (refused with a message when it is not this run's or is broken)."""
@@ -302,7 +411,32 @@ class Trainer:
             raise CheckpointError(
                 f"{path}: the replay on disk holds {sizes}, the checkpoint says {state['replay_sizes']}"
             )
-        self.counters = dict(state["counters"])
+        if (state.get("adapter") is None) != (self.cotrain is None):
+            raise CheckpointError(
+                f"{path}: written with adapter.kind {'jacobian' if state.get('adapter') is None else 'learned'}, "
+                f"this recipe has {self.cfg.adapter.kind!r}"
+            )
+        if self.cotrain is not None:
+            self.cotrain.load_state_dict(state["adapter"])
+        self.counters = {**self.counters, **state["counters"]}
+        self.evals = list(state.get("evals", []))
         torch.set_rng_state(state["rng"]["torch"])
         np.random.set_state(state["rng"]["numpy"])
         self.env.base_env.rng = state["rng"]["env"]
+
+
+def _finite_or_none(x):
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite_or_none(v) for v in x]
+    return x
+
+
+def _atomic_json(path: Path, data) -> None:
+    """JSON (NaN written as null), replacing `path` in one rename."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_finite_or_none(data), indent=1))
+    os.replace(tmp, path)

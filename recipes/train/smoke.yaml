@@ -32,3 +32,14 @@ collector:
 checkpoint:
   out: runs/train/smoke
   every_seconds: 0
+adapter:                   # the learned adapter, trained beside SAC (a few small updates)
+  kind: learned
+  init: checkpoints/adapters/shadow.pt
+  updates_per_frame: 0.25
+  settings: {batch: 16, self_collision_every: 4, contact_bank: 4, pool_batches: 4}
+eval:                      # one held-out episode, short
+  every_frames: 32
+  objects: ycb
+  object_limit: 1
+  poses: [0]
+  max_steps: 8

@@ -1,0 +1,125 @@
+"""Evaluation of a policy: the deterministic actor on fixed test episodes (objects x the 24 fixed test poses).
+
+`evaluate_policy(actor, env, episodes)` runs one episode per index of a `split="test"` env (object `index // 24`,
+pose `index % 24`, see `crossgrasp.envs.poses.test_poses`) with the policy's deterministic action, and reports the
+paper's figures: the success rate over all episodes and the mean Q1 over the successful ones
+(../shared/PAPER_FACTS.md section 6), with one record per episode.
+
+Example:
+    >>> test_episodes(2, poses=(0, 5))
+    [0, 5, 24, 29]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from crossgrasp import keys
+
+__all__ = ["evaluate_policy", "evaluate_policy_file", "summarize_episodes", "test_episodes"]
+
+
+def test_episodes(num_objects: int, poses: Sequence[int] | None = None) -> list[int]:
+    """Test-split episode indices: every object x `poses` (indices into the 24 fixed poses; None: all)."""
+    poses = list(range(24)) if poses is None else [int(p) for p in poses]
+    bad = [p for p in poses if not 0 <= p < 24]
+    if bad:
+        raise ValueError(f"test pose indices must be in 0..23, got {bad}")
+    return [o * 24 + p for o in range(int(num_objects)) for p in poses]
+
+
+def summarize_episodes(records: list[dict]) -> dict:
+    """Success rate (all episodes), mean / median Q1 (successes), stop rate and mean episode length."""
+    n = len(records)
+    succ = [r for r in records if r["success"]]
+    q1 = [r["q1"] for r in succ]
+    return {
+        "episodes": n,
+        "success_rate": len(succ) / n if n else float("nan"),
+        "mean_q1": float(np.mean(q1)) if q1 else float("nan"),
+        "median_q1": float(np.median(q1)) if q1 else float("nan"),
+        "stop_rate": sum(r["stopped"] for r in records) / n if n else float("nan"),
+        "mean_steps": float(np.mean([r["steps"] for r in records])) if n else float("nan"),
+        "lost": sum(r["lost"] for r in records),
+    }
+
+
+def evaluate_policy(actor, env, episodes: Sequence[int], *, progress: bool = False, desc: str = "eval") -> dict:
+    """Run `actor` deterministically on the test episodes `episodes` of `env` (a TransformedEnv over a
+    `GraspEnv(split="test")`); returns `summarize_episodes` plus the per-episode records under "records"."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from tqdm.auto import tqdm
+
+    base = env.base_env
+    if getattr(base, "split", None) != "test":
+        raise ValueError("evaluate_policy needs an env over GraspEnv(split='test')")
+    records = []
+    bar = tqdm(list(episodes), desc=desc, unit="episode", disable=not progress)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for index in bar:
+            base.set_test_episode(index)
+            td = env.rollout(base.cfg.max_steps + 1, actor, break_when_any_done=True)
+            last = td["next"][-1]
+            records.append(
+                {
+                    "object": base.object_name,
+                    "pose": int(index) % 24,
+                    "success": bool(last[keys.SUCCESS]),
+                    "q1": float(last[keys.Q1]),
+                    "stopped": bool(last[keys.STOPPED]),
+                    "lost": bool(last[keys.OBJECT_LOST]),
+                    "steps": int(td.shape[0]),
+                    "return": float(td["next", "reward"].sum()),
+                }
+            )
+            done = sum(r["success"] for r in records)
+            bar.set_postfix(success=f"{done}/{len(records)}")
+    return {**summarize_episodes(records), "records": records}
+
+
+def evaluate_policy_file(
+    policy: str,
+    hand: str,
+    *,
+    adapter: str | None = None,
+    objects: str = "ycb",
+    object_limit: int | None = None,
+    poses: Sequence[int] | None = None,
+    max_steps: int = 200,
+    seed: int = 12345,
+    progress: bool = False,
+) -> dict:
+    """A policy file (`crossgrasp.training.policy`) on the fixed test episodes of `objects` with `hand`, through
+    `adapter` (a learned adapter checkpoint; None: the Jacobian adapter), with the observation settings the policy was
+    trained with. Returns `evaluate_policy`'s result with what was evaluated."""
+    from crossgrasp.adaptation.checkpoint import load_adapter
+    from crossgrasp.hands import load_hand
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.training.config import ObservationSettings
+    from crossgrasp.training.policy import load_policy, read_policy
+    from crossgrasp.training.trainer import make_grasp_env
+
+    payload = read_policy(policy)
+    obs = ObservationSettings(**payload["observation"])
+    spec = load_hand(hand)
+    module = load_adapter(adapter, spec) if adapter else None
+    objs = load_object_set(objects)
+    if object_limit is not None:
+        objs = objs.subset(objs.names[:object_limit])
+    env = make_grasp_env(spec, obs, objs, seed, adapter=module, split="test", max_steps=max_steps)
+    try:
+        actor = load_policy(policy, spec, example=env.reset())
+        episodes = test_episodes(len(objs), poses)
+        result = evaluate_policy(actor, env, episodes, progress=progress, desc=f"eval {spec.name}")
+    finally:
+        env.close()
+    meta = payload["meta"]
+    return {
+        "policy": str(policy), "hand": spec.name, "adapter": adapter or "jacobian", "objects": objects,
+        "object_limit": object_limit, "poses": None if poses is None else list(poses), "max_steps": max_steps,
+        "seed": seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
+        "policy_code": meta.get("code"), **result,
+    }  # fmt: skip

@@ -1,0 +1,58 @@
+# cpu: what this machine (2 cores, 24 GiB, no GPU) trains, in resumable chunks.
+#   crossgrasp train recipes/train/cpu.yaml            # starts, or with --resume continues runs/train/cpu
+#   crossgrasp train recipes/train/cpu.yaml --resume   # every chunk after the first
+# Smaller than the paper (labelled wherever its numbers appear): IBS v = 10 and 512 points instead of 20 and 4096,
+# the CPU-sized transformer (crossgrasp.models.ModelConfig defaults) instead of hidden 512, replay 60k + 20k instead
+# of 100k + 50k.
+# Memory budget (benchmarks/bench_training.py measures a transition): ~53 KiB per transition at 512 IBS points, so
+# the two buffers at capacity hold 80k x 53 KiB ~ 4.1 GiB of RAM; each checkpoint writes them to replay/ (same size
+# on disk) plus ~10 MB of networks and optimiser states.
+hand: shadow
+objects: train
+objects_from_store: true   # train on the objects that have demonstrations (data/grasps/shadow)
+seed: 123456               # the predecessor's seed
+observation:
+  ibs_v: 10
+  ibs_points: 512
+  ibs_radius: 0.18
+  num_surface_points: 4000
+model: {}                  # crossgrasp.models.ModelConfig defaults (transformer, d_model 64, 2 layers)
+sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ...
+  gamma: 0.99
+  tau: 0.005
+  lr_actor: 3.0e-4
+  lr_critic: 3.0e-4
+  lr_alpha: 3.0e-5
+  batch_size: 32
+  updates_per_frame: 0.5   # ... except 1 update per 2 frames: updates are this machine's bottleneck
+  init_random_frames: 0    # the demo buffer replaces random exploration
+replay:
+  env_capacity: 60000
+  demo_capacity: 20000
+demos:
+  store: data/grasps
+  episodes: 400            # recorded before the first frame (about 20 min here)
+  per_object: 3
+adapter:                   # trained beside SAC, starting from the shipped self-supervised Shadow adapter
+  kind: learned
+  init: checkpoints/adapters/shadow.pt
+  updates_per_frame: 0.25
+  replay_fraction: 0.25
+  settings: {lr: 3.0e-4, lr_final: 1.0e-5, updates: 250000}
+collector:
+  frames_per_batch: 200
+  total_frames: 500000
+  max_steps: 200
+  workers: 1
+  sync: false              # one env process beside the learner: 7.5 frames/s against 6.8 in process (BENCHMARKS.md)
+eval:                      # held-out: 4 YCB objects x 6 of their fixed test poses, every 10k frames
+  every_frames: 10000
+  objects: ycb
+  object_limit: 4
+  poses: [0, 3, 9, 14, 18, 23]
+  max_steps: 200
+checkpoint:
+  out: runs/train/cpu
+  every_seconds: 600
+log:
+  wandb: true              # offline: runs/train/cpu/wandb (wandb sync it to upload)
