@@ -124,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--max-steps", type=int, default=200)
     ev.add_argument("--seed", type=int, default=12345)
     ev.add_argument("--out", type=Path, default=None, help="write the result (with per-episode records) as JSON")
+    ev.add_argument("--gif", type=Path, default=None, help="a GIF of the first successful episode (else the first)")
 
     demo = verbs.add_parser("demo", help="run the main job available today")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"))
@@ -402,21 +403,20 @@ def _evaluate(args) -> int:
     import json
 
     from crossgrasp.adaptation.checkpoint import CheckpointError
-    from crossgrasp.training.evaluate import evaluate_policy_file
+    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.training.evaluate import evaluate_policy_file, json_safe
 
     try:
         result = evaluate_policy_file(
             str(args.policy), args.hand, adapter=str(args.adapter) if args.adapter else None, objects=args.objects,
             object_limit=args.object_limit, poses=args.poses, max_steps=args.max_steps, seed=args.seed, progress=True,
+            gif=str(args.gif) if args.gif else None,
         )  # fmt: skip
     except (FileNotFoundError, ValueError, CheckpointError) as exc:
         print(f"error: {exc}")
         return 2
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(json.dumps(result, indent=1))
-        tmp.replace(args.out)
+        atomic_write_bytes(args.out, json.dumps(json_safe(result), indent=1).encode())
     print(
         f"{result['hand']} on {result['objects']} ({result['episodes']} episodes): success "
         f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes {result['mean_q1']:.3f}"
@@ -447,9 +447,7 @@ def _demos(args) -> int:
         return 2
     ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_points)
     if args.action == "gif":
-        import numpy as np
-
-        from crossgrasp.viz.episode import CameraConfig, render_rgb, save_gif
+        from crossgrasp.viz.episode import follow_object, save_gif
 
         names = [args.object] if args.object else have
         if args.object and args.object not in have:
@@ -458,21 +456,13 @@ def _demos(args) -> int:
             )
             return 2
 
-        def frame(env) -> np.ndarray:  # a camera that follows the object (it ends 0.6 m up, in the hand)
-            pos, _ = env.base_env.world.object_pose()
-            cam = CameraConfig.orbit(
-                distance=0.42, elevation_deg=32.0, azimuth_deg=-55.0, width=320, height=240,
-                target=(float(pos[0]), float(pos[1]), float(pos[2]) + 0.03),
-            )  # fmt: skip
-            return render_rgb(env.base_env.world.client, cam)
-
         tries = [(n, i) for n in names for i in range(len(store.load(n)))]
         tries = tries[args.grasp : args.grasp + 1] if args.object else tries[: args.tries]
         for k, (name, i) in enumerate(tries):
             frames: list = []
             _, stats = record_demos(
                 spec, _OneGrasp(store, name, i), objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs),
-                on_step=lambda env, frames=frames: frames.append(frame(env)),
+                on_step=lambda env, frames=frames: frames.append(follow_object(env.base_env.world)),
             )  # fmt: skip
             if stats["successes"] or k == len(tries) - 1:
                 break
@@ -534,7 +524,7 @@ class _OneGrasp:
 def _demo(out: Path) -> int:
     from crossgrasp.hands import HandKinematics, list_hands, load_hand
 
-    print("crossgrasp demo: the shipped hands (a trained policy replaces this demo once it exists)")
+    print("crossgrasp demo: the shipped hands, a demonstration, and the shipped policy driving two hands")
     print(f"{'hand':<12}{'K':>3}{'DOF':>5}{'s_key':>7}{'links':>7}{'L_self(rest)':>14}")
     for name in list_hands():
         spec = load_hand(name)
@@ -551,7 +541,37 @@ def _demo(out: Path) -> int:
         gif = ["demos", "gif", "--hand", "shadow", "--store", str(grasps), "--tries", "3"]
         gif += ["--out", str(out / "demo_shadow.gif")]
         _demos(build_parser().parse_args(gif))
+    _demo_policy(out)
     return 0
+
+
+SHIPPED_POLICY = RECIPES.parent / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt"
+
+
+def _demo_policy(out: Path, object_index: int = 2, poses: tuple[int, ...] = (0, 9)) -> None:
+    """The shipped policy on one YCB object: the Shadow hand (its co-trained adapter) and a transferred hand."""
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.training.evaluate import evaluate_policy_file
+
+    if not SHIPPED_POLICY.exists():
+        print(f"no shipped policy at {SHIPPED_POLICY}: skipping the policy demo")
+        return
+    ycb = load_object_set("ycb")
+    name = ycb.names[object_index]
+    adapters = RECIPES.parent / "checkpoints" / "adapters"
+    policy_dir = SHIPPED_POLICY.parent
+    print(f"the shipped policy ({policy_dir}, trained on Shadow only) on YCB {name}, test poses {list(poses)}:")
+    for hand, adapter in (("shadow", policy_dir / "adapter.pt"), ("schunk_svh", adapters / "schunk_svh.pt")):
+        res = evaluate_policy_file(
+            str(SHIPPED_POLICY), hand, adapter=str(adapter), objects="ycb", object_limit=object_index + 1,
+            poses=poses, gif=str(out / f"policy_{hand}.gif"), episodes_of=[object_index],
+        )  # fmt: skip
+        q1 = res["mean_q1"]
+        print(
+            f"  {hand:<12} success {res['success_rate'] * 100:5.1f} % of {res['episodes']}, mean Q1 "
+            + ("-" if q1 != q1 else f"{q1:.3f}")
+            + f", GIF {res['gif']['path']}"
+        )
 
 
 def _demo_grasps(object_name: str = "005_tomato_soup_can") -> None:

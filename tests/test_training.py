@@ -161,6 +161,18 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     (tmp_path / "broken.pt").write_bytes(b"nope")
     with pytest.raises(CheckpointError, match="unreadable policy"):
         load_policy(tmp_path / "broken.pt", "allegro")
+    # the file on its own drives a hand through its adapter on fixed test poses, with a GIF of one episode
+    from PIL import Image
+
+    from crossgrasp.training.evaluate import evaluate_policy_file
+
+    res = evaluate_policy_file(
+        str(tmp_path / "policy.pt"), "allegro", adapter=str(ADAPTERS / "allegro.pt"), objects="smoke",
+        object_limit=2, poses=[3], max_steps=5, gif=str(tmp_path / "ep.gif"), episodes_of=[1],
+    )  # fmt: skip
+    assert res["episodes"] == 1 and res["records"][0]["pose"] == 3 and res["records"][0]["steps"] == 5
+    assert res["records"][0]["object"] == "cube_50mm" and res["trained_on"] == "allegro"
+    assert Image.open(tmp_path / "ep.gif").n_frames >= 3  # 5 steps, every second one, then the last held
 
 
 def _child_output(module, queue, inputs, done):

@@ -19,7 +19,7 @@ import torch
 
 from crossgrasp import keys
 
-__all__ = ["evaluate_policy", "evaluate_policy_file", "summarize_episodes", "test_episodes"]
+__all__ = ["evaluate_policy", "evaluate_policy_file", "json_safe", "summarize_episodes", "test_episodes"]
 
 
 def test_episodes(num_objects: int, poses: Sequence[int] | None = None) -> list[int]:
@@ -29,6 +29,17 @@ def test_episodes(num_objects: int, poses: Sequence[int] | None = None) -> list[
     if bad:
         raise ValueError(f"test pose indices must be in 0..23, got {bad}")
     return [o * 24 + p for o in range(int(num_objects)) for p in poses]
+
+
+def json_safe(x):
+    """`x` with every non-finite float replaced by None (strict JSON has no NaN)."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v) for v in x]
+    return x
 
 
 def summarize_episodes(records: list[dict]) -> dict:
@@ -47,9 +58,14 @@ def summarize_episodes(records: list[dict]) -> dict:
     }
 
 
-def evaluate_policy(actor, env, episodes: Sequence[int], *, progress: bool = False, desc: str = "eval") -> dict:
+def evaluate_policy(
+    actor, env, episodes: Sequence[int], *, progress: bool = False, desc: str = "eval", frames=None
+) -> dict:
     """Run `actor` deterministically on the test episodes `episodes` of `env` (a TransformedEnv over a
-    `GraspEnv(split="test")`); returns `summarize_episodes` plus the per-episode records under "records"."""
+    `GraspEnv(split="test")`); returns `summarize_episodes` plus the per-episode records under "records".
+
+    `frames`: a function of the `GraspWorld` returning an image (e.g. `crossgrasp.viz.episode.follow_object`); each
+    record then holds the episode's frames under "frames" (one per step, after the step)."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
     from tqdm.auto import tqdm
 
@@ -61,7 +77,9 @@ def evaluate_policy(actor, env, episodes: Sequence[int], *, progress: bool = Fal
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for index in bar:
             base.set_test_episode(index)
-            td = env.rollout(base.cfg.max_steps + 1, actor, break_when_any_done=True)
+            shots: list = []
+            callback = None if frames is None else (lambda e, _td, shots=shots: shots.append(frames(e.base_env.world)))
+            td = env.rollout(base.cfg.max_steps + 1, actor, break_when_any_done=True, callback=callback)
             last = td["next"][-1]
             records.append(
                 {
@@ -73,6 +91,7 @@ def evaluate_policy(actor, env, episodes: Sequence[int], *, progress: bool = Fal
                     "lost": bool(last[keys.OBJECT_LOST]),
                     "steps": int(td.shape[0]),
                     "return": float(td["next", "reward"].sum()),
+                    **({"frames": shots} if frames is not None else {}),
                 }
             )
             done = sum(r["success"] for r in records)
@@ -91,10 +110,14 @@ def evaluate_policy_file(
     max_steps: int = 200,
     seed: int = 12345,
     progress: bool = False,
+    gif: str | None = None,
+    episodes_of: Sequence[int] | None = None,
 ) -> dict:
     """A policy file (`crossgrasp.training.policy`) on the fixed test episodes of `objects` with `hand`, through
     `adapter` (a learned adapter checkpoint; None: the Jacobian adapter), with the observation settings the policy was
-    trained with. Returns `evaluate_policy`'s result with what was evaluated."""
+    trained with. Returns `evaluate_policy`'s result with what was evaluated. `gif`: write the first successful
+    episode (else the first) there as an animated GIF (frames from a camera following the object). `episodes_of`:
+    only these object indices of the (limited) set."""
     from crossgrasp.adaptation.checkpoint import load_adapter
     from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
@@ -113,9 +136,23 @@ def evaluate_policy_file(
     try:
         actor = load_policy(policy, spec, example=env.reset())
         episodes = test_episodes(len(objs), poses)
-        result = evaluate_policy(actor, env, episodes, progress=progress, desc=f"eval {spec.name}")
+        if episodes_of is not None:
+            episodes = [e for e in episodes if e // 24 in set(episodes_of)]
+        from crossgrasp.viz.episode import follow_object, save_gif
+
+        result = evaluate_policy(
+            actor, env, episodes, progress=progress, desc=f"eval {spec.name}", frames=follow_object if gif else None
+        )
     finally:
         env.close()
+    if gif:
+        records = result["records"]
+        best = next((r for r in records if r["success"]), records[0])
+        shots = best["frames"]
+        save_gif(shots[::2] + [shots[-1]] * 8, gif, fps=15)
+        result["gif"] = {"path": str(gif), "object": best["object"], "pose": best["pose"], "success": best["success"]}
+        for r in records:
+            r.pop("frames")
     meta = payload["meta"]
     return {
         "policy": str(policy), "hand": spec.name, "adapter": adapter or "jacobian", "objects": objects,

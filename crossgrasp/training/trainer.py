@@ -26,7 +26,6 @@ import dataclasses
 import functools
 import json
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -39,9 +38,10 @@ from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save,
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
+from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import ObservationSettings, TrainConfig
-from crossgrasp.training.evaluate import evaluate_policy, test_episodes
+from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
 from crossgrasp.training.policy import save_policy
 
 __all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]
@@ -211,7 +211,9 @@ class Trainer:
             seed=self.cfg.seed,
         )  # fmt: skip
         objects = self.objects.subset([n for n in self.objects.names if n in set(store.done())])
-        trajectories, stats = record_demos(self.spec, store, objects, rec, max_episodes=d.episodes)
+        trajectories, stats = record_demos(
+            self.spec, store, objects, rec, max_episodes=d.episodes, progress=self.progress
+        )
         if trajectories:
             data = torch.cat([t.reshape(-1) for t in trajectories]).select(*self.keys)
             self.replay.extend_demos(data)
@@ -425,18 +427,6 @@ class Trainer:
         self.env.base_env.rng = state["rng"]["env"]
 
 
-def _finite_or_none(x):
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _finite_or_none(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_finite_or_none(v) for v in x]
-    return x
-
-
 def _atomic_json(path: Path, data) -> None:
-    """JSON (NaN written as null), replacing `path` in one rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_finite_or_none(data), indent=1))
-    os.replace(tmp, path)
+    """JSON (NaN written as null), replacing `path` atomically."""
+    atomic_write_bytes(path, json.dumps(json_safe(data), indent=1).encode())

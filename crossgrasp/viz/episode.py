@@ -21,7 +21,7 @@ from PIL import Image
 
 from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
 
-__all__ = ["CameraConfig", "render_rgb", "save_gif", "save_png"]
+__all__ = ["CameraConfig", "follow_object", "render_rgb", "save_gif", "save_png"]
 
 
 def render_rgb(client, config: CameraConfig) -> np.ndarray:
@@ -34,6 +34,16 @@ def render_rgb(client, config: CameraConfig) -> np.ndarray:
         shadow=0,
     )  # fmt: skip
     return np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
+
+
+def follow_object(world, *, width: int = 320, height: int = 240) -> np.ndarray:
+    """A frame of a `GraspWorld` from a camera that follows the object (episodes end with it 0.6 m up, in the hand)."""
+    pos, _ = world.object_pose()
+    cam = CameraConfig.orbit(
+        distance=0.42, elevation_deg=32.0, azimuth_deg=-55.0, width=width, height=height,
+        target=(float(pos[0]), float(pos[1]), float(pos[2]) + 0.03),
+    )  # fmt: skip
+    return render_rgb(world.client, cam)
 
 
 def _atomic_save(out: Path, save) -> Path:
