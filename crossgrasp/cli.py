@@ -10,6 +10,7 @@ crossgrasp synth --hand NAME --objects SET [--recipe YAML] [--limit N] [--worker
 crossgrasp demos record --hand NAME [--store DIR] [--episodes N] [--out DIR]   demo buffer + the expert's success rate
 crossgrasp demos gif --hand NAME [--store DIR] [--object NAME] [--out GIF]     a GIF of one demonstration
 crossgrasp train RECIPE.yaml [--resume] [section.field=value ...]   SAC training (recipes/train/)
+crossgrasp plot-run RUN_DIR [--out PNG]     the learning curve of a training run (eval.json, log/)
 crossgrasp evaluate --policy PT --hand NAME [--adapter PT] [--objects SET] [--object-limit N] [--poses ...]
                                            success rate and mean Q1 on the fixed test poses
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
@@ -113,6 +114,10 @@ def build_parser() -> argparse.ArgumentParser:
     tn.add_argument("overrides", nargs="*", help="section.field=value overrides, e.g. collector.total_frames=200")
     tn.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     tn.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pr = verbs.add_parser("plot-run", help="the learning curve of a training run as a PNG")
+    pr.add_argument("run", type=Path, help="a training run's folder (checkpoint.out)")
+    pr.add_argument("--out", type=Path, default=None, help="default: RUN/learning_curve.png")
 
     ev = verbs.add_parser("evaluate", help="a policy on the fixed test poses of held-out objects: success rate, Q1")
     ev.add_argument("--policy", type=Path, required=True, help="a policy file (a training run's policy.pt)")
@@ -639,6 +644,14 @@ def main(argv: list[str] | None = None) -> int:
         return _train(args)
     if args.verb == "evaluate":
         return _evaluate(args)
+    if args.verb == "plot-run":
+        from crossgrasp.viz.curves import plot_learning_curve
+
+        if not args.run.is_dir():
+            print(f"error: {args.run} is not a training run's folder")
+            return 2
+        print(plot_learning_curve(args.run, args.out or args.run / "learning_curve.png"))
+        return 0
     if args.verb == "demo":
         return _demo(args.out)
     return 2  # pragma: no cover - argparse rejects unknown verbs

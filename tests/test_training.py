@@ -145,11 +145,17 @@ def test_a_frozen_or_jacobian_adapter_is_not_trained_and_ray_refuses_training_it
 def test_periodic_evaluation_and_the_policy_file(tmp_path):
     import json
 
+    from PIL import Image
+
     overrides = [*QUICK, "eval.every_frames=16", "eval.objects=smoke", "eval.poses=[0, 7]", "eval.max_steps=6"]
     trainer = Trainer(_cfg(tmp_path, *overrides))
     trainer.run()
     history = json.loads((tmp_path / "eval.json").read_text())["history"]
     assert [h["frames"] for h in history] == [16, 32]
+    from crossgrasp.viz.curves import plot_learning_curve, read_scalar
+
+    assert Image.open(plot_learning_curve(tmp_path, tmp_path / "curve.png")).format == "PNG"
+    assert read_scalar(tmp_path, "frames")[1].tolist() == [16.0, 32.0]
     assert all(h["episodes"] == 2 and h["mean_steps"] == 6 for h in history)  # 1 object x 2 poses, capped at 6
     # the policy file rebuilds the same deterministic actor, here and for another hand
     from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -162,8 +168,6 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     with pytest.raises(CheckpointError, match="unreadable policy"):
         load_policy(tmp_path / "broken.pt", "allegro")
     # the file on its own drives a hand through its adapter on fixed test poses, with a GIF of one episode
-    from PIL import Image
-
     from crossgrasp.training.evaluate import evaluate_policy_file
 
     res = evaluate_policy_file(
@@ -227,3 +231,13 @@ def test_the_cpu_and_paper_recipes_state_their_scales():
     # its stated budget: ~53 KiB per transition at 512 IBS points, both buffers in RAM well under this machine's 24 GiB
     assert cpu.observation.ibs_points == 512
     assert (cpu.replay.env_capacity + cpu.replay.demo_capacity) * 53 * 1024 < 6 * 2**30
+
+
+def test_a_stop_file_ends_the_run_after_a_checkpoint_and_resume_goes_on(tmp_path):
+    tmp_path.mkdir(exist_ok=True)
+    (tmp_path / "STOP").touch()
+    first = Trainer(_cfg(tmp_path, *QUICK))
+    assert first.run()["frames"] == 16  # one batch of 16, then the checkpoint
+    assert not (tmp_path / "STOP").exists()
+    again = Trainer(_cfg(tmp_path, *QUICK))
+    assert again.run(resume=True)["frames"] == 32 and len(again.replay.env) == 32

@@ -4,7 +4,8 @@
 transformer actor and twin critics (`crossgrasp.models`), TorchRL's `SACLoss` with `SoftUpdate` and automatic entropy,
 and a `DemoSeededReplay` whose demo buffer is filled from the grasp store before the first frame. It then alternates a
 collector batch with `updates_per_frame` updates per collected frame, logs through TorchRL's `CSVLogger`, and writes a
-checkpoint atomically every `every_seconds` and at the end: the loss module's state (actor, critics, target critics,
+checkpoint atomically every `every_seconds`, at the end, and when asked to stop (SIGTERM, or a file `STOP` in the run
+folder: the batch in hand is finished first): the loss module's state (actor, critics, target critics,
 log alpha), the optimisers, the counters, the RNG states and the replay buffers. `run(resume=True)` continues from it:
 the counters and every stored transition come back; the episode that was running when the checkpoint was written is
 started anew.
@@ -26,6 +27,8 @@ import dataclasses
 import functools
 import json
 import logging
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -300,6 +303,11 @@ class Trainer:
             bar = tqdm(total=cfg.collector.total_frames, initial=self.counters["frames"], desc="train", unit="frame")
         t_ckpt = t_last = time.monotonic()
         every = cfg.eval.every_frames
+        stop_file = self.out / "STOP"
+        stop = {"signal": None}
+        previous = None
+        if threading.current_thread() is threading.main_thread():  # SIGTERM: finish the batch, checkpoint, return
+            previous = signal.signal(signal.SIGTERM, lambda signum, _frame: stop.update(signal=signum))
         try:
             for batch in collector:
                 data = batch.reshape(-1)
@@ -333,7 +341,14 @@ class Trainer:
                 if time.monotonic() - t_ckpt >= cfg.checkpoint.every_seconds:
                     self.save()
                     t_ckpt = time.monotonic()
+                if stop["signal"] is not None or stop_file.exists():
+                    why = "SIGTERM" if stop["signal"] is not None else f"{stop_file} exists"
+                    log.warning("stopping at %d frames (%s): checkpointing; --resume continues", step, why)
+                    stop_file.unlink(missing_ok=True)
+                    break
         finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
             collector.shutdown()
             if bar is not None:
                 bar.close()

@@ -21,7 +21,7 @@ from PIL import Image
 
 from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
 
-__all__ = ["CameraConfig", "follow_object", "render_rgb", "save_gif", "save_png"]
+__all__ = ["CameraConfig", "atomic_save", "follow_object", "render_rgb", "save_gif", "save_png"]
 
 
 def render_rgb(client, config: CameraConfig) -> np.ndarray:
@@ -46,7 +46,8 @@ def follow_object(world, *, width: int = 320, height: int = 240) -> np.ndarray:
     return render_rgb(world.client, cam)
 
 
-def _atomic_save(out: Path, save) -> Path:
+def atomic_save(out: Path, save) -> Path:
+    """Write a file through `save(tmp_path)` into a temporary file beside `out`, then rename it onto `out`."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
@@ -73,11 +74,11 @@ def save_gif(frames: Sequence[np.ndarray], out: str | Path, *, fps: float = 20.0
             optimize=True,
         )  # fmt: skip
 
-    return _atomic_save(Path(out), save)
+    return atomic_save(Path(out), save)
 
 
 def save_png(frame: np.ndarray, out: str | Path) -> Path:
     """Write one (H, W, 3) uint8 frame as a PNG (atomically)."""
-    return _atomic_save(
+    return atomic_save(
         Path(out), lambda path: Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(path, format="PNG")
     )

@@ -1,0 +1,85 @@
+"""Learning curves of a training run: held-out success and Q1 (eval.json) and the training scalars (log/scalars).
+
+Example:
+    >>> import json, tempfile, pathlib
+    >>> run = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (run / "eval.json").write_text(json.dumps({"history": [
+    ...     {"frames": 10, "success_rate": 0.1, "mean_q1": 0.2}, {"frames": 20, "success_rate": 0.3, "mean_q1": None}]}))
+    >>> plot_learning_curve(run, run / "curve.png").name
+    'curve.png'
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_learning_curve", "read_scalar"]
+
+
+def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, values) of one scalar of TorchRL's CSVLogger under `run/log/scalars/name.csv` (empty if absent)."""
+    path = Path(run) / "log" / "scalars" / f"{name}.csv"
+    if not path.exists():
+        return np.zeros(0), np.zeros(0)
+    rows = [line.split(",") for line in path.read_text().splitlines() if line.strip()]
+    data = np.array([[float(a), float(b)] for a, b in rows]) if rows else np.zeros((0, 2))
+    return data[:, 0], data[:, 1]
+
+
+def _smooth(y: np.ndarray, window: int) -> np.ndarray:
+    if len(y) < window or window <= 1:
+        return y
+    return np.convolve(y, np.ones(window) / window, mode="valid")
+
+
+def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None = None) -> Path:
+    """A PNG: held-out success rate and mean Q1 against frames (top), training episode success and the critic's
+    loss (bottom). Missing pieces are left empty."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crossgrasp.viz.episode import atomic_save
+
+    run = Path(run)
+    evals = json.loads((run / "eval.json").read_text())["history"] if (run / "eval.json").exists() else []
+    fig, (ax_eval, ax_train) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
+    if evals:
+        f = np.array([e["frames"] for e in evals], dtype=float)
+        sr = np.array([e["success_rate"] for e in evals], dtype=float)
+        q1 = np.array([np.nan if e.get("mean_q1") is None else e["mean_q1"] for e in evals], dtype=float)
+        ax_eval.plot(f, 100 * sr, "o-", color="tab:blue", label="held-out success (%)")
+        ax_eval.set_ylabel("success (%)", color="tab:blue")
+        ax_eval.set_ylim(0, 100)
+        ax_q = ax_eval.twinx()
+        ax_q.plot(f, q1, "s--", color="tab:orange", label="mean Q1 of successes")
+        ax_q.set_ylabel("mean Q1", color="tab:orange")
+        ax_q.set_ylim(0, max(0.3, np.nanmax(q1) * 1.2) if np.isfinite(q1).any() else 0.3)
+        n = evals[-1].get("episodes", "?")
+        ax_eval.set_title(title or f"{run.name}: deterministic policy on held-out episodes ({n} per point)")
+    else:
+        ax_eval.text(0.5, 0.5, "no evaluation yet", ha="center", va="center", transform=ax_eval.transAxes)
+    steps, eps = read_scalar(run, "episodes")
+    _, succ = read_scalar(run, "successes")
+    if len(steps) > 1:  # the success rate of the training episodes finished between two log points, smoothed
+        d_eps, d_succ = np.diff(eps), np.diff(succ)
+        window = max(1, len(d_eps) // 30)
+        rate = _smooth(d_succ, window) / np.maximum(_smooth(d_eps, window), 1e-9)
+        ax_train.plot(steps[1:][len(steps[1:]) - len(rate) :], 100 * rate, color="tab:green", label="training episodes")
+    ax_train.set_ylabel("training success (%)", color="tab:green")
+    ax_train.set_ylim(0, 100)
+    ax_train.set_xlabel("env frames")
+    qs, qv = read_scalar(run, "loss_qvalue")
+    if len(qs):
+        ax_l = ax_train.twinx()
+        ax_l.plot(qs, qv, color="tab:gray", alpha=0.6)
+        ax_l.set_yscale("log")
+        ax_l.set_ylabel("critic loss", color="tab:gray")
+    fig.tight_layout()
+    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
+    plt.close(fig)
+    return out
