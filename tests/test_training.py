@@ -35,6 +35,11 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
     assert (tmp_path / "checkpoint.pt").exists() and (tmp_path / "replay" / "sizes.txt").exists()
     batch = trainer.replay.sample(16)
     assert batch["ibs"].shape == (16, 64, 13) and batch["action"].shape == (16, 37)
+    # behaviour cloning ran on the demos before SAC, and moved the actor toward them
+    import json
+
+    bc = json.loads((tmp_path / "bc.json").read_text())
+    assert result["bc_updates"] == bc["updates"] == 30 and bc["bc_loss_last"] < bc["bc_loss_first"]
 
 
 def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):

@@ -42,6 +42,7 @@ from crossgrasp.hands import HandSpec, load_hand
 __all__ = [
     "VARIANTS",
     "ModelConfig",
+    "action_bounds",
     "joint_bounds",
     "make_actor",
     "make_critic",
@@ -150,14 +151,15 @@ def joint_bounds(hand: str | HandSpec, config: ModelConfig | None = None) -> tor
     return torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0])
 
 
-def _bounds(spec: HandSpec, cfg: ModelConfig) -> torch.Tensor:
+def action_bounds(spec: HandSpec, cfg: ModelConfig) -> torch.Tensor:
+    """The upper bounds of the action `cfg.variant` acts in: joint space for "single", else the policy side."""
     return joint_bounds(spec, cfg) if cfg.variant == "single" else policy_bounds(spec, cfg)
 
 
 def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None) -> float:
     """SAC's target entropy in the units of the bounded action: -dim + sum(log high) (see the module docstring)."""
     cfg = config or ModelConfig()
-    high = _bounds(_spec(hand), cfg)
+    high = action_bounds(_spec(hand), cfg)
     return float(-len(high) + torch.log(high).sum())
 
 
@@ -222,7 +224,7 @@ def make_actor(
         torch.Size([37])
     """
     cfg, spec = config or ModelConfig(), _spec(hand)
-    high = _bounds(spec, cfg).to(device)
+    high = action_bounds(spec, cfg).to(device)
     net = make_policy_network(spec, cfg).to(device)
     module = TensorDictModule(net, in_keys=_obs_keys(cfg), out_keys=["loc", "scale"])
     return ProbabilisticActor(

@@ -58,6 +58,8 @@ class SACSettings:
     batch_size: int = 32
     updates_per_frame: float = 1.0
     init_random_frames: int = 0
+    bc_updates: int = 0  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
+    bc_batch_size: int = 64
 
 
 @dataclasses.dataclass(frozen=True)

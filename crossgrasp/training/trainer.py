@@ -140,8 +140,8 @@ class Trainer:
             rp.env_capacity, rp.demo_capacity, seed=config.seed, memmap_dir=self.out / "memmap" if rp.memmap else None
         )
         self.counters = {
-            "frames": 0, "updates": 0, "adapter_updates": 0, "episodes": 0, "successes": 0, "demo_transitions": 0,
-            "train_seconds": 0.0,
+            "frames": 0, "updates": 0, "adapter_updates": 0, "bc_updates": 0, "episodes": 0, "successes": 0,
+            "demo_transitions": 0, "train_seconds": 0.0,
         }  # fmt: skip
         self.evals: list[dict] = []
         self.keys = stored_keys(config)
@@ -248,6 +248,47 @@ class Trainer:
                 self.counters["adapter_updates"] += 1
         return figures
 
+    # -- behaviour cloning ----------------------------------------------------------------------------------------
+    def pretrain_bc(self) -> dict[str, float]:
+        """`sac.bc_updates` steps of the actor's deterministic action toward the demo buffer's actions (mean squared
+        error in units of the action bounds), with its own Adam; not in the paper, off unless the recipe asks.
+
+        It starts SAC from a policy that already reaches and closes like the demonstrations, which a short CPU budget
+        cannot afford to discover; the critic still learns from scratch (on mostly demo transitions at first)."""
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        sac = self.cfg.sac
+        todo = sac.bc_updates - self.counters["bc_updates"]
+        if todo <= 0 or not len(self.replay.demo):
+            return {}
+        from crossgrasp.models.factory import action_bounds
+
+        scale = action_bounds(self.spec, self.cfg.model)  # the action's bounds: every coordinate in [-1, 1] units
+        opt = torch.optim.Adam(self.actor.parameters(), lr=sac.lr_actor)
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=sac.bc_updates, initial=self.counters["bc_updates"], desc="behaviour cloning")
+        losses = []
+        for _ in range(todo):
+            batch = self.replay.demo.sample(sac.bc_batch_size)
+            target = batch.get("action")
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
+            loss = (((action - target) / scale) ** 2).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+            self.counters["bc_updates"] += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        if bar is not None:
+            bar.close()
+        return {"bc_loss_first": losses[0], "bc_loss_last": float(np.mean(losses[-20:]))}
+
     # -- evaluation ------------------------------------------------------------------------------------------------
     def evaluate(self) -> dict:
         """The deterministic policy on the held-out episodes of `eval` (kept in `self.evals` and eval.json)."""
@@ -288,6 +329,12 @@ class Trainer:
         elif not len(self.replay.demo):
             stats = self.seed_demos()
             (self.out / "demos.json").write_text(json.dumps({k: v for k, v in stats.items() if k != "per_object"}))
+        if self.counters["bc_updates"] < cfg.sac.bc_updates:
+            bc = self.pretrain_bc()
+            if bc:
+                log.info("behaviour cloning: %s", bc)
+                _atomic_json(self.out / "bc.json", {**bc, "updates": self.counters["bc_updates"]})
+                self.save()
         remaining = cfg.collector.total_frames - self.counters["frames"]
         loggers = [CSVLogger(exp_name="log", log_dir=str(self.out))]
         if cfg.log.wandb:

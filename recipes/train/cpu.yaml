@@ -26,6 +26,8 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   batch_size: 32
   updates_per_frame: 0.5   # ... except 1 update per 2 frames: updates are this machine's bottleneck
   init_random_frames: 0    # the demo buffer replaces random exploration
+  bc_updates: 3000         # NOT the paper: behaviour cloning of the actor on the demo buffer before SAC, because
+  bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md)
 replay:
   env_capacity: 60000
   demo_capacity: 20000

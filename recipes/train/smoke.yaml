@@ -18,6 +18,8 @@ sac:
   batch_size: 8
   updates_per_frame: 0.5
   init_random_frames: 16
+  bc_updates: 30           # behaviour cloning on the demos first (not the paper's; see recipes/train/cpu.yaml)
+  bc_batch_size: 16
 replay:
   env_capacity: 1000
   demo_capacity: 1000
