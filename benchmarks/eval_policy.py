@@ -1,0 +1,79 @@
+"""Table 1 of the paper for a trained policy: success rate and mean Q1 on YCB test poses, per hand.
+
+    python benchmarks/eval_policy.py --policy checkpoints/policy/shadow_cpu/policy.pt --objects 8 \\
+        --poses 0 3 9 14 18 23 --workers 2 --out benchmarks/results/policy_eval.json
+
+Shadow drives through the adapter co-trained with the policy (`adapter.pt` beside the policy file); every other hand
+through its transfer adapter (`checkpoints/adapters/<hand>.pt`, trained with the policy frozen: `crossgrasp
+transfer`). Each hand runs the deterministic policy once on every (object, pose) of the first `--objects` YCB test
+objects x `--poses` of the 24 fixed test poses; hands run in `--workers` processes. Prints a markdown table beside the
+paper's "Ours" row of Table 1 (../shared/PAPER_FACTS.md section 9).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+HANDS = ("shadow", "schunk_svh", "mano", "rutgers", "allegro")
+PAPER = {  # Table 1, "Ours": success rate (%), mean Q1
+    "shadow": (71.3, 0.169), "schunk_svh": (65.3, 0.167), "mano": (65.2, 0.167), "rutgers": (54.8, 0.147),
+    "allegro": (55.0, 0.133),
+}  # fmt: skip
+
+
+def _one(job: dict) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from crossgrasp.training.evaluate import evaluate_policy_file
+
+    return evaluate_policy_file(**job)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", type=Path, default=ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt")
+    ap.add_argument("--hands", nargs="*", default=list(HANDS))
+    ap.add_argument("--objects", type=int, default=8, help="the first N YCB objects")
+    ap.add_argument("--poses", type=int, nargs="*", default=[0, 3, 9, 14, 18, 23])
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    adapters = ROOT / "checkpoints" / "adapters"
+    jobs = []
+    for hand in args.hands:
+        adapter = args.policy.parent / "adapter.pt" if hand == "shadow" else adapters / f"{hand}.pt"
+        jobs.append({
+            "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
+            "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
+        })  # fmt: skip
+    with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
+        results = list(pool.map(_one, jobs))
+    from crossgrasp.training.evaluate import json_safe
+
+    print(f"policy {args.policy}: {results[0]['policy_counters']}")
+    print(f"YCB: first {args.objects} objects x poses {args.poses} = {results[0]['episodes']} episodes per hand")
+    print("| hand | adapter | success | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        sr, q1 = PAPER.get(r["hand"], (float("nan"), float("nan")))
+        adapter = Path(r["adapter"])
+        adapter = adapter.relative_to(ROOT) if adapter.is_relative_to(ROOT) else adapter
+        q = "-" if r["mean_q1"] != r["mean_q1"] else f"{r['mean_q1']:.3f}"
+        print(
+            f"| {r['hand']} | {adapter} | {100 * r['success_rate']:.1f} % | {q} | {100 * r['stop_rate']:.0f} % | "
+            f"{r['mean_steps']:.0f} | {sr} % | {q1} |"
+        )
+    if args.out is not None:
+        args.out.write_text(json.dumps(json_safe({"args": vars(args) | {"policy": str(args.policy),
+                                                  "out": str(args.out)}, "results": results}), indent=1))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
