@@ -565,7 +565,13 @@ def _demo_policy(out: Path, object_index: int = 2, poses: tuple[int, ...] = (0, 
     name = ycb.names[object_index]
     adapters = RECIPES.parent / "checkpoints" / "adapters"
     policy_dir = SHIPPED_POLICY.parent
-    print(f"the shipped policy ({policy_dir}, trained on Shadow only) on YCB {name}, test poses {list(poses)}:")
+    from crossgrasp.training.policy import read_policy
+
+    counters = read_policy(SHIPPED_POLICY)["meta"].get("counters", {})
+    print(
+        f"the shipped policy ({policy_dir}: trained on Shadow only, {counters.get('frames', '?')} frames, "
+        f"{counters.get('updates', '?')} SAC updates) on YCB {name}, test poses {list(poses)}:"
+    )
     for hand, adapter in (("shadow", policy_dir / "adapter.pt"), ("schunk_svh", adapters / "schunk_svh.pt")):
         res = evaluate_policy_file(
             str(SHIPPED_POLICY), hand, adapter=str(adapter), objects="ycb", object_limit=object_index + 1,

@@ -45,6 +45,12 @@ def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
         Path(__file__).resolve().parent.parent / "data" / "grasps" / "shadow"
     ).exists():  # the committed grasps: a demonstration GIF too
         assert (tmp_path / "demo_shadow.gif").stat().st_size > 10_000
+    from crossgrasp.cli import SHIPPED_POLICY
+
+    if SHIPPED_POLICY.exists():  # the shipped policy drives Shadow and a transferred hand, with a GIF each
+        for hand in ("shadow", "schunk_svh"):
+            assert (tmp_path / f"policy_{hand}.gif").stat().st_size > 10_000
+            assert f"  {hand}" in text and "success" in text
 
 
 def test_hands_generate_writes_a_hand_that_checks(tmp_path, capsys):

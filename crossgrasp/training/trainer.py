@@ -10,6 +10,7 @@ log alpha), the optimisers, the counters, the RNG states and the replay buffers.
 the counters and every stored transition come back; the episode that was running when the checkpoint was written is
 started anew.
 
+With `sac.bc_updates` > 0 the actor is first cloned on the demo buffer (`Trainer.pretrain_bc`; not in the paper).
 Beside SAC, the learned adapter is trained with its own optimiser (`crossgrasp.training.adapter`), `adapter.
 updates_per_frame` updates per frame; every `eval.every_frames` frames the deterministic policy is evaluated on
 held-out objects (`crossgrasp.training.evaluate`: success rate, mean Q1 of the successes), logged, and kept in
