@@ -108,13 +108,11 @@ class CoTrainedAdapter:
         self.adapter = self.adapter.float().train(settings.train)
         self.generation = torch.zeros((), dtype=torch.int64)
         self.step = 0
-        self.bank = None
-        if settings.trained and self.cfg.self_collision_every > 0 and self.cfg.self_collision_batch > 0:
-            starts, steps, _ = find_contact_starts(
-                self.kin, self.cfg.contact_bank, torch.Generator().manual_seed(self.cfg.seed + 2),
-                max_joint=self.cfg.max_joint, progress=progress,
-            )  # fmt: skip
-            self.bank = (starts, steps) if len(starts) else None
+        self.bank = None  # the contact cases L_self is evaluated on: searched at the first update, or restored
+        self._bank_pending = (
+            settings.trained and self.cfg.self_collision_every > 0 and self.cfg.self_collision_batch > 0
+        )
+        self.progress = progress
         kw = {"reachable_fraction": self.cfg.reachable_fraction, "max_joint": self.cfg.max_joint}
         self.pool = RequestPool(
             self.kin, self.fk, self.cfg.batch * self.cfg.pool_batches, self.cfg.batch, self.gen,
@@ -131,8 +129,20 @@ class CoTrainedAdapter:
             self.generation.share_memory_()
         return self._module
 
+    def _search_bank(self) -> None:
+        """The contact search (18-42 s on one core), once, with its own generator: the same cases for a seed."""
+        starts, steps, _ = find_contact_starts(
+            self.kin, self.cfg.contact_bank, torch.Generator().manual_seed(self.cfg.seed + 2),
+            max_joint=self.cfg.max_joint, progress=self.progress,
+        )  # fmt: skip
+        self.bank = (starts, steps) if len(starts) else None
+        self.update_fn.bank = self.bank
+        self._bank_pending = False
+
     def update(self, replay_batch: TensorDictBase | None = None) -> dict[str, float]:
         """One update on `cfg.batch` requests, `replay_fraction` of them from `replay_batch` (the policy's)."""
+        if self._bank_pending:
+            self._search_bank()
         B = self.cfg.batch
         n_replay = min(round(B * self.settings.replay_fraction), len(replay_batch)) if replay_batch is not None else 0
         req = self.pool.draw(B - n_replay)
@@ -179,6 +189,7 @@ class CoTrainedAdapter:
         self.step = int(state["step"])
         self.gen.set_state(state["rng"])
         self.pool.load_state_dict(state["pool"])
-        self.bank = state["bank"]
-        self.update_fn.bank = self.bank
+        if state["bank"] is not None or self.step > 0:  # restored (a finished search may have found nothing)
+            self.bank, self._bank_pending = state["bank"], False
+            self.update_fn.bank = self.bank
         self.generation += 1

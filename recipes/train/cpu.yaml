@@ -33,7 +33,8 @@ replay:
   demo_capacity: 20000
 demos:
   store: data/grasps
-  episodes: 400            # recorded before the first frame (about 20 min here)
+  episodes: 400            # recorded before the first frame (20 min here: 316 episodes, 34.6k transitions, of which
+                           # the demo buffer keeps the last 20k)
   per_object: 3
 adapter:                   # trained beside SAC, starting from the shipped self-supervised Shadow adapter
   kind: learned
