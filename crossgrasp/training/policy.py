@@ -31,7 +31,7 @@ def save_policy(path: str | os.PathLike, actor, model: ModelConfig, *, observati
         "model": dataclasses.asdict(model),
         "observation": dict(observation),
         "actor": actor.state_dict(),
-        "meta": {**meta, "code": code_version()},
+        "meta": {"code": code_version(), **meta},  # a trainer passes the code it started with
     }
     atomic_torch_save(payload, path)
 

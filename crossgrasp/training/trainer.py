@@ -103,6 +103,7 @@ class Trainer:
         from torchrl.objectives import SACLoss, SoftUpdate
 
         self.cfg, self.progress = config, progress
+        self.code = code_version()  # the code this process runs (HEAD may move on while it trains)
         torch.manual_seed(config.seed)
         np.random.seed(config.seed)
         self.spec = load_hand(config.hand)
@@ -426,7 +427,7 @@ class Trainer:
             "format": "crossgrasp-sac-1",
             "hand": self.spec.name,
             "config": self.cfg.as_dict(),
-            "code": code_version(),
+            "code": self.code,
             "loss": self.loss.state_dict(),
             "optim": {k: o.state_dict() for k, o in self.optim.items()},
             "counters": dict(self.counters),
@@ -442,7 +443,12 @@ class Trainer:
         policy and the adapter as files of their own."""
         self.replay.save(self.out / "replay")
         atomic_torch_save(self.state(), self.out / "checkpoint.pt")
-        meta = {"hand": self.spec.name, "counters": dict(self.counters), "recipe": self.cfg.as_dict()}
+        meta = {
+            "hand": self.spec.name,
+            "counters": dict(self.counters),
+            "recipe": self.cfg.as_dict(),
+            "code": self.code,
+        }
         if self.evals:
             meta["last_eval"] = self.evals[-1]
         obs = dataclasses.asdict(self.cfg.observation)
