@@ -32,7 +32,9 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
     for k in ("loss_actor", "loss_qvalue", "loss_alpha"):
         assert torch.isfinite(torch.tensor(result[k])), k
     assert len(trainer.replay.env) == 48 and len(trainer.replay.demo) > 0
-    assert (tmp_path / "checkpoint.pt").exists() and (tmp_path / "replay" / "sizes.txt").exists()
+    assert (tmp_path / "checkpoint.pt").exists() and [p.name for p in tmp_path.glob("replay-*/sizes.txt")] == [
+        "sizes.txt"
+    ]  # one replay folder: the checkpoint's
     batch = trainer.replay.sample(16)
     assert batch["ibs"].shape == (16, 64, 13) and batch["action"].shape == (16, 37)
     # behaviour cloning ran on the demos before SAC, and moved the actor toward them
@@ -52,6 +54,7 @@ def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
     assert again.counters["frames"] == 48 and again.counters["updates"] == 24
     assert len(again.replay.env) == 48
     assert again.counters["adapter_updates"] == again.cotrain.step == 12  # the adapter's training resumed too
+    assert sorted(p.name for p in tmp_path.glob("replay-*")) == ["replay-0000000048"]  # the older one is gone
     assert torch.equal(again.replay.env.storage[:32]["action"], stored["action"])  # no transition lost
     # resuming a finished run does nothing
     done = Trainer(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
@@ -243,6 +246,8 @@ def test_a_stop_file_ends_the_run_after_a_checkpoint_and_resume_goes_on(tmp_path
     (tmp_path / "STOP").touch()
     first = Trainer(_cfg(tmp_path, *QUICK))
     assert first.run()["frames"] == 16  # one batch of 16, then the checkpoint
+    # a kill after the next replay folder is written but before its checkpoint: the checkpoint's own folder remains
+    (tmp_path / "replay-0000000999").mkdir()
     assert not (tmp_path / "STOP").exists()
     again = Trainer(_cfg(tmp_path, *QUICK))
     assert again.run(resume=True)["frames"] == 32 and len(again.replay.env) == 32

@@ -28,6 +28,7 @@ import dataclasses
 import functools
 import json
 import logging
+import shutil
 import signal
 import threading
 import time
@@ -439,10 +440,17 @@ class Trainer:
         }
 
     def save(self) -> None:
-        """Replay buffers first, then the checkpoint that names their sizes (both written atomically); then the
-        policy and the adapter as files of their own."""
-        self.replay.save(self.out / "replay")
-        atomic_torch_save(self.state(), self.out / "checkpoint.pt")
+        """Replay buffers first (into a folder of their own, `replay-<frames>`), then the checkpoint that names that
+        folder and their sizes (both written atomically), then the older replay folders go; then the policy and the
+        adapter as files of their own."""
+        tag = f"replay-{self.counters['frames']:010d}"  # a new folder: the checkpoint on disk keeps its own until
+        self.replay.save(self.out / tag)  # the new checkpoint names the new one (a kill in between loses nothing)
+        state = self.state()
+        state["replay_dir"] = tag
+        atomic_torch_save(state, self.out / "checkpoint.pt")
+        for old in [*self.out.glob("replay-*"), self.out / "replay"]:
+            if old.name != tag and old.is_dir():
+                shutil.rmtree(old, ignore_errors=True)
         meta = {
             "hand": self.spec.name,
             "counters": dict(self.counters),
@@ -476,7 +484,7 @@ class Trainer:
                 o.load_state_dict(state["optim"][k])
         except (RuntimeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"{path}: does not fit this run's networks: {exc}") from exc
-        self.replay.load(self.out / "replay")
+        self.replay.load(self.out / state.get("replay_dir", "replay"))
         sizes = {"env": len(self.replay.env), "demo": len(self.replay.demo)}
         if sizes != state["replay_sizes"]:
             raise CheckpointError(
