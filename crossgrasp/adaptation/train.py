@@ -92,8 +92,10 @@ __all__ = [
     "contact_requests",
     "find_contact_starts",
     "main",
+    "new_adapter",
     "point_error",
     "sample_requests",
+    "search_contact_bank",
     "train_adapter",
 ]
 
@@ -200,6 +202,29 @@ class AdapterUpdate:
         return req, miss, float(L_point.detach()), L_self_value
 
 
+def new_adapter(
+    kin: HandKinematics, cfg: TrainSettings, adapter_kwargs: dict[str, Any] | None = None
+) -> LearnedAdapter:
+    """A fresh `LearnedAdapter` for a recipe: initialised from `cfg.seed`, inputs normalised on 4096 random poses
+    (generator `cfg.seed + 1`); the global RNG is left as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        adapter = LearnedAdapter(
+            kin.spec, max_joint=cfg.max_joint, max_keypoint=cfg.max_keypoint, **(adapter_kwargs or {})
+        )
+    stats_gen = torch.Generator().manual_seed(cfg.seed + 1)
+    with torch.no_grad():
+        adapter.set_key_point_stats(kin.key_points(kin.random_pose(4096, stats_gen)))
+    return adapter
+
+
+def search_contact_bank(kin: HandKinematics, cfg: TrainSettings, *, progress: bool = False):
+    """The recipe's contact cases for L_self (`find_contact_starts`, `cfg.contact_bank` of them) with their own
+    generator (`cfg.seed + 2`): the same cases for a seed whatever the other settings."""
+    gen = torch.Generator().manual_seed(cfg.seed + 2)
+    return find_contact_starts(kin, cfg.contact_bank, gen, max_joint=cfg.max_joint, progress=progress)
+
+
 def _as_kinematics(kin_or_spec: HandKinematics | HandSpec) -> HandKinematics:
     if isinstance(kin_or_spec, HandKinematics):
         if kin_or_spec.lower.dtype != torch.float32:
@@ -299,14 +324,7 @@ def train_adapter(
         gen.set_state(train["rng"])
         logger.info("resuming %s at step %d of %d", checkpoint, step, cfg.updates)
     if adapter is None:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(cfg.seed)
-            adapter = LearnedAdapter(
-                spec, max_joint=cfg.max_joint, max_keypoint=cfg.max_keypoint, **(adapter_kwargs or {})
-            )
-        stats_gen = torch.Generator().manual_seed(cfg.seed + 1)
-        with torch.no_grad():
-            adapter.set_key_point_stats(kin.key_points(kin.random_pose(4096, stats_gen)))
+        adapter = new_adapter(kin, cfg, adapter_kwargs)
     adapter = adapter.to(kin.lower.dtype).train()
     sample_kw = {
         "reachable_fraction": cfg.reachable_fraction,
@@ -323,13 +341,7 @@ def train_adapter(
             bank, bank_info = (bank_state["starts"], bank_state["steps"]), bank_state["info"]
         else:  # its own generator: the search is the same for a given seed whatever the other settings
             t0 = time.perf_counter()
-            starts, steps, tried = find_contact_starts(
-                kin,
-                cfg.contact_bank,
-                torch.Generator().manual_seed(cfg.seed + 2),
-                max_joint=cfg.max_joint,
-                progress=progress,
-            )
+            starts, steps, tried = search_contact_bank(kin, cfg, progress=progress)
             bank_info = {"found": len(starts), "candidates": tried, "seconds": time.perf_counter() - t0}
             logger.info("contact bank for %s: %s", spec.name, bank_info)
             if len(starts) == 0:

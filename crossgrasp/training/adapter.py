@@ -24,10 +24,9 @@ from torch import nn
 
 from crossgrasp import keys
 from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
-from crossgrasp.adaptation.contacts import find_contact_starts
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.requests import FingerKeyPoints, RequestPool, Requests, cat_requests
-from crossgrasp.adaptation.train import AdapterUpdate, TrainSettings
+from crossgrasp.adaptation.train import AdapterUpdate, TrainSettings, new_adapter, search_contact_bank
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
 from crossgrasp.training.config import AdapterSettings
@@ -95,16 +94,7 @@ class CoTrainedAdapter:
         if settings.init:
             self.adapter = load_adapter(settings.init, spec)
         else:
-            with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(self.cfg.seed)
-                self.adapter = LearnedAdapter(
-                    spec, max_joint=self.cfg.max_joint, max_keypoint=self.cfg.max_keypoint, **settings.network
-                )
-            with torch.no_grad():
-                stats = self.kin.key_points(
-                    self.kin.random_pose(4096, torch.Generator().manual_seed(self.cfg.seed + 1))
-                )
-                self.adapter.set_key_point_stats(stats)
+            self.adapter = new_adapter(self.kin, self.cfg, settings.network)
         self.adapter = self.adapter.float().train(settings.train)
         self.generation = torch.zeros((), dtype=torch.int64)
         self.step = 0
@@ -131,10 +121,7 @@ class CoTrainedAdapter:
 
     def _search_bank(self) -> None:
         """The contact search (18-42 s on one core), once, with its own generator: the same cases for a seed."""
-        starts, steps, _ = find_contact_starts(
-            self.kin, self.cfg.contact_bank, torch.Generator().manual_seed(self.cfg.seed + 2),
-            max_joint=self.cfg.max_joint, progress=self.progress,
-        )  # fmt: skip
+        starts, steps, _ = search_contact_bank(self.kin, self.cfg, progress=self.progress)
         self.bank = (starts, steps) if len(starts) else None
         self.update_fn.bank = self.bank
         self._bank_pending = False
