@@ -22,6 +22,7 @@ from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.demos.store import GraspStore, GraspStoreError, ObjectGrasps
 from crossgrasp.demos.synthesis import rotvec_matrix
 from crossgrasp.demos.validate import GraspValidator
+from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, load_hand
 from crossgrasp.objects import load_object_set
 from crossgrasp.objects.procedural import box_mesh
@@ -239,14 +240,15 @@ def test_recipes_load_and_refuse_unknown_settings(tmp_path):
 
 
 # -- demonstrations --------------------------------------------------------------------------------------------------
-def test_demo_actions_through_the_adapter_reproduce_the_planned_joint_trajectory():
+@pytest.mark.parametrize(("start", "joint_tol"), [("pregrasp", 0.1), ("initial", 0.2)])
+def test_demo_actions_through_the_adapter_reproduce_the_planned_joint_trajectory(start, joint_tol):
     from crossgrasp.demos.record import RecordConfig, make_demo_env
     from crossgrasp.geometry.ibs import IBSConfig
     from crossgrasp.transforms import AdapterTransform
 
     spec = load_hand("allegro")
     kin = HandKinematics(spec, num_surface_points=256)
-    planner = DemoPlanner(kin, DemoConfig(start_distance=0.15))
+    planner = DemoPlanner(kin, DemoConfig(start=start, start_distance=0.15))
     objects = load_object_set("smoke")
     env = make_demo_env(spec, objects, RecordConfig(ibs=IBSConfig(v=8, num_points=128), num_surface_points=1000))
     try:
@@ -282,11 +284,68 @@ def test_demo_actions_through_the_adapter_reproduce_the_planned_joint_trajectory
     q_replay = np.array(q_replay[1:])
     kp_dev = np.linalg.norm(planner.key_points(q_replay) - planner.key_points(q_exec), axis=-1).max()
     kp_moved = np.linalg.norm(planner.key_points(q_exec[-1:]) - planner.key_points(plan.q[:1]), axis=-1).max()
-    assert kp_dev < 0.05 * kp_moved, (
-        kp_dev,
-        kp_moved,
-    )  # measured: 0.9 mm of 92 mm  # the key points, what the policy controls
-    assert np.abs(q_replay - q_exec).max() < 0.1  # the joints, up to the adapter's null-space drift
+    # the key points, what the policy controls (measured: 0.9 mm of 92 mm from the pre-grasp)
+    assert kp_dev < 0.05 * kp_moved, (kp_dev, kp_moved)
+    # the joints, up to the adapter's null-space drift, which grows with the trajectory (measured: 0.13 rad after the
+    # 160 steps from an initial pose, where the joints also go rest -> open -> grasp)
+    assert np.abs(q_replay - q_exec).max() < joint_tol
+
+
+def test_initial_demos_start_from_the_env_distribution_and_reach_the_pregrasp_within_the_bounds():
+    from crossgrasp.envs.grasp_env import EnvConfig
+    from crossgrasp.geometry.rotations import quat_to_rotvec
+
+    spec = load_hand("allegro")
+    kin = HandKinematics(spec, num_surface_points=256)
+    planner = DemoPlanner(kin)
+    cfg, env_cfg, pc = planner.cfg, EnvConfig(), kin.palm_centre.double().numpy()
+    assert cfg.start == "initial"
+    # a grasp from above and the side (elevation 45 degrees), turned about its palm normal, so that the reach must
+    # translate and rotate
+    from crossgrasp.envs.poses import initial_pose
+
+    T = initial_pose(np.zeros(3), 0.07, np.pi / 4, 2.0, pc)
+    palm = T[:3, :3] @ pc + T[:3, 3]
+    T[:3, :3] = T[:3, :3] @ quat_to_matrix(np.array([0.0, 0.0, np.sin(0.5), np.cos(0.5)]))
+    T[:3, 3] = palm - T[:3, :3] @ pc
+    q_g = np.clip(np.asarray(spec.rest_pose) + 0.5 * planner.closing, spec.lower, spec.upper)
+    starts = [planner.sample_start(T, np.zeros(3), q_g, env_cfg, np.random.default_rng(i)) for i in range(4)]
+    for start, q0, steps in starts:
+        palm = start[:3, :3] @ pc + start[:3, 3]
+        r = np.linalg.norm(palm)
+        assert 0.19 - 1e-9 <= r <= 0.21 + 1e-9  # the env's radius x U[0.95, 1.05]
+        assert 20 - 1e-6 <= np.degrees(np.arcsin(palm[2] / r)) <= 80 + 1e-6  # the env's elevations
+        assert np.allclose(start[:3, 2], -palm / r)  # palm facing the centre
+        assert np.abs(q0 - np.asarray(spec.rest_pose)).max() <= env_cfg.joint_noise + 1e-9
+        assert steps <= env_cfg.max_steps
+    assert len({round(float(s[0][0, 3]), 6) for s in starts}) == 4  # drawn, not fixed
+    start, q0, steps = starts[0]
+    plan = planner.plan(T, np.zeros(3), q_g, q_start=q0, start_pose=start)
+    legs = plan.legs
+    assert len(plan.q) - 1 + cfg.stop_steps == steps and legs["reach"] > 0
+    assert np.allclose(plan.start_hand_pose, start) and np.allclose(plan.q[0], q0)
+    # per-step bounds: root translation per coordinate, rotation angle, joints
+    assert np.abs(np.diff(plan.root_pos, axis=0)).max() <= cfg.margin * cfg.max_translation + 1e-9
+    angles = [
+        np.linalg.norm(quat_to_rotvec(matrix_to_quat(quat_to_matrix(b) @ quat_to_matrix(a).T)))
+        for a, b in zip(plan.root_quat[:-1], plan.root_quat[1:], strict=True)
+    ]
+    assert max(angles) <= cfg.margin * cfg.max_rotation + 1e-9
+    assert np.abs(np.diff(plan.q, axis=0)).max() <= cfg.margin * cfg.max_joint + 1e-9
+    # the reach ends at the pre-grasp (the grasp backed off along its approach, hand open); the plan at the grasp
+    root_in_hand = kin.root_in_hand.double().numpy()
+    pre, back = planner.pregrasp(T, np.zeros(3))
+    k = legs["reach"]
+    assert back == cfg.pregrasp_distance
+    assert np.allclose(plan.root_pos[k], (pre @ root_in_hand)[:3, 3], atol=1e-9)
+    assert np.allclose(plan.q[k], planner.open_pose(q_g))
+    assert np.allclose(plan.root_pos[-1], (T @ root_in_hand)[:3, 3], atol=1e-9) and np.allclose(plan.q[-1], q_g)
+    assert np.allclose(quat_to_matrix(plan.root_quat[-1]), (T @ root_in_hand)[:3, :3], atol=1e-6)
+    # the palm swings around the object on the way (never closer to its centre than the pre-grasp)
+    hand_R = np.stack([quat_to_matrix(qq) for qq in plan.root_quat[: k + 1]]) @ root_in_hand[:3, :3].T
+    origins = plan.root_pos[: k + 1] - hand_R @ root_in_hand[:3, 3]
+    palms = origins + hand_R @ pc
+    assert np.linalg.norm(palms, axis=1).min() >= np.linalg.norm(pre[:3, :3] @ pc + pre[:3, 3]) - 1e-6
 
 
 # -- replay ----------------------------------------------------------------------------------------------------------
@@ -329,6 +388,17 @@ def test_queue_episode_starts_the_next_episode_where_asked_and_refuses_bad_input
         T_hand = env.kin.hand_to_world(td["base_pos"][None].double(), td["base_quat"][None].double())[0].numpy()
         obj_z = float(td["object_pos"][2])
         assert np.allclose(T_hand[:3, 3], [0.0, 0.0, obj_z + 0.25], atol=2e-3)
+        # frame="centre": relative to the settled centre with the world's axes (how the env places its own starts)
+        R = quat_to_matrix(np.array([0.0, 0.0, np.sin(0.6), np.cos(0.6)]))
+        T_c = np.eye(4)
+        T_c[:3, :3], T_c[:3, 3] = R, [0.05, -0.02, 0.2]
+        env.queue_episode("cube_50mm", T_c, np.asarray(env.spec.rest_pose), frame="centre")
+        td = env.reset()
+        T_hand = env.kin.hand_to_world(td["base_pos"][None].double(), td["base_quat"][None].double())[0].numpy()
+        assert np.allclose(T_hand[:3, :3], R, atol=1e-4)
+        assert np.allclose(T_hand[:3, 3], td["object_pos"].double().numpy() + T_c[:3, 3], atol=2e-3)
+        with pytest.raises(ValueError, match="frame must be"):
+            env.queue_episode("cube_50mm", T, np.asarray(env.spec.rest_pose), frame="table")
         with pytest.raises(ValueError, match="not in the env's set"):
             env.queue_episode("no_such_object", T, np.asarray(env.spec.rest_pose))
         with pytest.raises(ValueError, match="expected a"):

@@ -1,11 +1,17 @@
 """Interpolated reach-and-grasp demonstrations from static grasps, recorded with the policy-side action.
 
-A demonstration of one grasp (hand frame pose in the object's frame, joints q_g), after the predecessor's scheme
-(../shared/PAPER_FACTS.md section 7):
+A demonstration of one grasp (hand frame pose in the object's frame, joints q_g) interpolates initial pose ->
+pre-grasp -> grasp (the paper, ../shared/PAPER_FACTS.md section 7):
 
-1. start: the grasp's orientation, backed off along its approach (the palm normal) until the palm centre is
-   `start_distance` from the object's centre, hand open (q_open = q_g opened by `open_amount` rad against each joint's
-   closing direction, clipped into the limits);
+1. start (`DemoConfig.start = "initial"`, the default): a start drawn from the env's own training distribution (palm
+   centre on the hemisphere around the object at the env's radius, palm facing the centre, thumb up, rest joints plus
+   the env's joint noise), among those from which the whole demonstration fits the episode (`DemoPlanner.sample_start`);
+   reach: the palm centre swings around the object's centre to the pre-grasp (its direction interpolated on the
+   sphere, its distance linearly), the orientation slerps to the grasp's, and the joints open to q_open (q_g opened by
+   `open_amount` rad against each joint's closing direction, clipped into the limits). The pre-grasp is the grasp
+   backed off `pregrasp_distance` along its approach (the palm normal), hand open.
+   With `start = "pregrasp"` (the predecessor's code) the episode starts at a pre-grasp `start_distance` from the
+   object's centre instead, and there is no reach leg;
 2. approach: translate along the approach line, at most `max_translation` per step, until the grasp pose;
 3. close: joints q_open -> q_g, at most `max_joint` per step (and at most `max_keypoint` per key point coordinate),
    then `settle_steps` steps without motion;
@@ -36,7 +42,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import step_mdp
 
-from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
+from crossgrasp.envs.poses import initial_pose
+from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
 from crossgrasp.hands import HandKinematics, load_hand  # noqa: F401  (load_hand: used by the docstring example)
 
 __all__ = ["DemoConfig", "DemoPlan", "DemoPlanner", "demo_rollout"]
@@ -47,23 +54,41 @@ class DemoConfig:
     """Demonstration settings (m, rad); the per-step bounds are GraspEnv's and AdapterTransform's, with `margin`.
 
     Attributes:
-        start_distance: the palm centre starts this far from the object's centre, on the approach line.
-        open_amount: the start opens each closing joint by this much from the grasp.
-        max_translation, max_joint, max_keypoint: per-step bounds (base translation, joint change, key point
-            displacement coordinate); the plan uses `margin` x each.
+        start: "initial" (start from the env's training start distribution, reach the pre-grasp, then approach) or
+            "pregrasp" (the predecessor's: start at the pre-grasp `start_distance` from the object's centre).
+        start_distance: "pregrasp" starts: the palm centre starts this far from the object's centre, on the approach
+            line.
+        pregrasp_distance: "initial" starts: the pre-grasp is the grasp backed off this far along its approach.
+        start_tries: "initial" starts: draws from the env's start distribution before taking the shortest.
+        fit_share: "initial" starts: a drawn start is taken when the whole demonstration (with its stop steps) fits
+            in this share of the env's `max_steps` (the rest is the slack a policy imitating it has).
+        open_amount: the pre-grasp opens each closing joint by this much from the grasp.
+        max_translation, max_rotation, max_joint, max_keypoint: per-step bounds (base translation, base rotation
+            angle, joint change, key point displacement coordinate); the plan uses `margin` x each.
         margin: the share of each bound the plan uses (< 1 leaves room for the closed-loop correction).
         settle_steps: zero-motion steps (stop -1) after the closing, for the PD controllers to reach the grasp.
         stop_steps: at most this many stop steps at the end.
     """
 
+    start: str = "initial"
     start_distance: float = 0.20
+    pregrasp_distance: float = 0.06
+    start_tries: int = 64
+    fit_share: float = 0.9
     open_amount: float = 0.4
     max_translation: float = 0.0025
+    max_rotation: float = 0.025
     max_joint: float = 0.025
     max_keypoint: float = 0.005
     margin: float = 0.8
     settle_steps: int = 5
     stop_steps: int = 10
+
+    def __post_init__(self) -> None:
+        if self.start not in ("initial", "pregrasp"):
+            raise ValueError(f"DemoConfig.start must be 'initial' or 'pregrasp', got {self.start!r}")
+        if not 0 < self.margin <= 1:
+            raise ValueError(f"DemoConfig.margin must be in (0, 1], got {self.margin}")
 
 
 @dataclasses.dataclass
@@ -74,6 +99,7 @@ class DemoPlan:
         root_pos: (T+1, 3) root link positions (world); root_quat: (T+1, 4) orientations (x y z w).
         q: (T+1, C) joint targets.
         start_hand_pose: (4, 4) the hand frame's start pose in the world; start_q: (C,).
+        legs: steps of each leg, {"reach", "approach", "close", "settle"} (reach is 0 for "pregrasp" starts).
     """
 
     root_pos: np.ndarray
@@ -81,6 +107,7 @@ class DemoPlan:
     q: np.ndarray
     start_hand_pose: np.ndarray
     start_q: np.ndarray
+    legs: dict = dataclasses.field(default_factory=dict)
 
 
 class DemoPlanner:
@@ -121,40 +148,139 @@ class DemoPlanner:
             n = math.ceil(n * disp / (cfg.margin * cfg.max_keypoint)) + 1
         raise RuntimeError("DemoPlanner: no step count keeps the key point displacements within the bound")
 
-    def plan(self, hand_pose: np.ndarray, object_centre: np.ndarray, q_grasp: np.ndarray, q_start=None) -> DemoPlan:
+    def _steps_within(self, path, bound: float, n: int) -> int:
+        """The fewest steps n' >= n with every coordinate of `path(s)` (s in [0, 1]) moving at most `bound` per step."""
+        while n < 10_000:
+            step = np.abs(np.diff(path(np.linspace(0.0, 1.0, n + 1)), axis=0)).max()
+            if step <= bound:
+                return n
+            n = math.ceil(n * step / bound) + 1
+        raise RuntimeError("DemoPlanner: no step count keeps the motion within the per-step bound")
+
+    def _root_positions(self, hand_pos: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(T, 3) hand frame origins and (T, 3, 3) or (3, 3) orientations -> (T, 3) root link positions."""
+        return hand_pos + np.einsum("...ij,j->...i", R, self.root_in_hand[:3, 3])
+
+    def pregrasp(self, hand_pose: np.ndarray, object_centre: np.ndarray) -> tuple[np.ndarray, float]:
+        """(the pre-grasp hand pose (4, 4), its distance back from the grasp along the approach)."""
+        cfg = self.cfg
+        approach = hand_pose[:3, 2]  # the palm normal: the hand moves along it toward the object
+        if cfg.start == "initial":
+            back = cfg.pregrasp_distance
+        else:  # back off along -approach until the palm centre is start_distance from the centre (|p - s a - c| = D)
+            rel = hand_pose[:3, :3] @ self.palm_centre + hand_pose[:3, 3] - np.asarray(object_centre, dtype=np.float64)
+            b = rel @ approach
+            disc = b * b - (rel @ rel - cfg.start_distance**2)
+            back = max(0.0, b + math.sqrt(disc)) if disc > 0 else 0.0
+        pre = hand_pose.copy()
+        pre[:3, 3] -= back * approach
+        return pre, back
+
+    def _reach(self, start: np.ndarray, q_start: np.ndarray, pre: np.ndarray, q_open: np.ndarray, centre):
+        """The reach leg start -> pre-grasp: (steps, function s -> (hand frame origins, orientations, joints))."""
+        cfg = self.cfg
+        c = np.asarray(centre, dtype=np.float64)
+        p0 = start[:3, :3] @ self.palm_centre + start[:3, 3] - c
+        p1 = pre[:3, :3] @ self.palm_centre + pre[:3, 3] - c
+        r0, r1 = np.linalg.norm(p0), np.linalg.norm(p1)
+        u0, u1 = p0 / max(r0, 1e-9), p1 / max(r1, 1e-9)
+        arc = math.acos(float(np.clip(u0 @ u1, -1.0, 1.0)))
+        axis = np.cross(u0, u1)
+        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-9 else np.zeros(3)
+        R0 = start[:3, :3]
+        rel = quat_to_rotvec(matrix_to_quat(R0.T @ pre[:3, :3]))  # in the start's frame
+
+        def at(s: np.ndarray):
+            s = np.atleast_1d(s)
+            R = np.stack([R0 @ rotvec_to_matrix(t * rel) for t in s])
+            u = np.stack([rotvec_to_matrix(t * arc * axis) @ u0 for t in s])
+            palm = c + (r0 + s[:, None] * (r1 - r0)) * u
+            origin = palm - np.einsum("tij,j->ti", R, self.palm_centre)
+            return origin, R, q_start + s[:, None] * (q_open - q_start)
+
+        n = max(1, math.ceil(np.linalg.norm(rel) / (cfg.margin * cfg.max_rotation)), self._joint_steps(q_start, q_open))
+        n = self._steps_within(lambda s: self._root_positions(*at(s)[:2]), cfg.margin * cfg.max_translation, n)
+        return n, at
+
+    def plan(
+        self, hand_pose: np.ndarray, object_centre: np.ndarray, q_grasp: np.ndarray, q_start=None, start_pose=None
+    ) -> DemoPlan:
         """Plan the demonstration of one grasp.
 
         Args:
             hand_pose: (4, 4) the grasp's hand frame pose in the world.
-            object_centre: (3,) the object's centre in the world (where `start_distance` is measured from).
+            object_centre: (3,) the object's centre in the world (where distances are measured from).
             q_grasp: (C,) the grasp's joints.
             q_start: (C,) the joints at the start (default: the open pose).
+            start_pose: (4, 4) the hand frame's pose at the start: the plan reaches the pre-grasp from it first
+                (default: start at the pre-grasp).
         """
         cfg = self.cfg
         hand_pose = np.asarray(hand_pose, dtype=np.float64)
         q_grasp = np.clip(np.asarray(q_grasp, dtype=np.float64), self.lower, self.upper)
-        q_open = self.open_pose(q_grasp) if q_start is None else np.asarray(q_start, dtype=np.float64)
+        q_open = self.open_pose(q_grasp)
+        q0 = q_open if q_start is None else np.clip(np.asarray(q_start, dtype=np.float64), self.lower, self.upper)
         R = hand_pose[:3, :3]
-        approach = R[:, 2]  # the palm normal: the hand moves along it toward the object
-        palm = hand_pose[:3, :3] @ self.palm_centre + hand_pose[:3, 3]
-        # back off along -approach until the palm centre is start_distance from the centre (|palm - s a - c| = D)
-        rel = palm - np.asarray(object_centre, dtype=np.float64)
-        b = rel @ approach
-        disc = b * b - (rel @ rel - cfg.start_distance**2)
-        back = max(0.0, b + math.sqrt(disc)) if disc > 0 else 0.0
-        start = hand_pose.copy()
-        start[:3, 3] -= back * approach
-        n_reach = max(1, math.ceil(back / (cfg.margin * cfg.max_translation)))
-        n_close = self._joint_steps(q_open, q_grasp)
+        approach = R[:, 2]
+        pre, back = self.pregrasp(hand_pose, object_centre)
+        origins, rots, qs = [pre[:3, 3][None]], [R[None]], [q_open[None] if start_pose is not None else q0[None]]
+        n_reach = 0
+        if start_pose is not None:
+            n_reach, at = self._reach(np.asarray(start_pose, dtype=np.float64), q0, pre, q_open, object_centre)
+            o, Rs, q = at(np.linspace(0.0, 1.0, n_reach + 1))
+            origins, rots, qs = [o], [Rs], [q]
+        q_pre = qs[0][-1]
+        n_approach = max(1, math.ceil(back / (cfg.margin * cfg.max_translation)))
+        s = np.linspace(0, 1, n_approach + 1)[1:]
+        origins.append(pre[:3, 3] + s[:, None] * back * approach)
+        qs.append(np.tile(q_pre, (n_approach, 1)))
+        n_close = self._joint_steps(q_pre, q_grasp)
         n_settle = cfg.settle_steps
-        s = np.concatenate([np.linspace(0, 1, n_reach + 1), np.ones(n_close + n_settle)])
-        hand_pos = start[:3, 3] + s[:, None] * back * approach
-        closing = q_open + (q_grasp - q_open) * np.linspace(0, 1, n_close + 1)[1:, None]
-        qs = np.concatenate([np.tile(q_open, (n_reach + 1, 1)), closing, np.tile(q_grasp, (n_settle, 1))])
-        root_R = R @ self.root_in_hand[:3, :3]
-        root_pos = hand_pos + (R @ self.root_in_hand[:3, 3])
-        root_quat = np.tile(matrix_to_quat(root_R), (len(root_pos), 1))
-        return DemoPlan(root_pos, root_quat, qs, start, q_open)
+        origins.append(np.tile(hand_pose[:3, 3], (n_close + n_settle, 1)))
+        qs.append(q_pre + (q_grasp - q_pre) * np.linspace(0, 1, n_close + 1)[1:, None])
+        qs.append(np.tile(q_grasp, (n_settle, 1)))
+        n_fixed = n_approach + n_close + n_settle
+        rots.append(np.broadcast_to(R, (n_fixed, 3, 3)))
+        hand_pos, rots, qs = np.concatenate(origins), np.concatenate(rots), np.concatenate(qs)
+        root_R = rots @ self.root_in_hand[:3, :3]
+        root_pos = self._root_positions(hand_pos, rots)
+        root_quat = np.stack([matrix_to_quat(r) for r in root_R])
+        start = np.eye(4)
+        start[:3, :3], start[:3, 3] = rots[0], hand_pos[0]
+        legs = {"reach": n_reach, "approach": n_approach, "close": n_close, "settle": n_settle}
+        return DemoPlan(root_pos, root_quat, qs, start, qs[0].copy(), legs)
+
+    def sample_start(
+        self,
+        hand_pose: np.ndarray,
+        object_centre: np.ndarray,
+        q_grasp: np.ndarray,
+        env_config,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """A start for an "initial" demonstration: (hand frame pose (4, 4), joints (C,), planned steps).
+
+        Draws `start_tries` starts from the env's training distribution (`env_config`: radius and its jitter, the
+        elevation range, the joint noise around the rest pose) and returns the first from which the whole
+        demonstration (with its stop steps) fits in `fit_share` x `env_config.max_steps`, else the one with the
+        shortest plan (measured on 76 Shadow grasps of the store: 96 % fit the whole 200 steps, mean 166 steps).
+        """
+        cfg = self.cfg
+        centre = np.asarray(object_centre, dtype=np.float64)
+        lo, hi = np.deg2rad(env_config.elevation_range_deg)
+        rest = np.asarray(self.kin.spec.rest_pose, dtype=np.float64)
+        best = None
+        for _ in range(max(1, cfg.start_tries)):
+            radius = env_config.radius * rng.uniform(1 - env_config.radius_jitter, 1 + env_config.radius_jitter)
+            T0 = initial_pose(centre, radius, rng.uniform(lo, hi), rng.uniform(0, 2 * np.pi), self.palm_centre)
+            noise = rng.uniform(-env_config.joint_noise, env_config.joint_noise, size=len(rest))
+            q0 = np.clip(rest + noise, self.lower, self.upper)
+            steps = len(self.plan(hand_pose, centre, q_grasp, q_start=q0, start_pose=T0).q) - 1 + cfg.stop_steps
+            if best is None or steps < best[2]:
+                best = (T0, q0, steps)
+            if steps <= cfg.fit_share * env_config.max_steps:
+                return T0, q0, steps
+        return best
 
     def actions(
         self, plan: DemoPlan, k: int, target_pos: np.ndarray, target_quat: np.ndarray, q_target: np.ndarray
@@ -171,22 +297,21 @@ class DemoPlanner:
         dq = np.clip(plan.q[k + 1] - q_target, -self.cfg.max_joint, self.cfg.max_joint)
         disp = np.diff(self.key_points(np.stack([q_target, q_target + dq])), axis=0)[0]
         dp = np.clip(plan.root_pos[k + 1] - target_pos, -self.cfg.max_translation, self.cfg.max_translation)
-        dr = _rotvec(quat_to_matrix(plan.root_quat[k + 1]) @ quat_to_matrix(target_quat).T)
+        dr = quat_to_rotvec(matrix_to_quat(quat_to_matrix(plan.root_quat[k + 1]) @ quat_to_matrix(target_quat).T))
+        dr = np.clip(dr, -self.cfg.max_rotation, self.cfg.max_rotation)
         env_action = np.concatenate([dp, dr, dq, [-1.0]])
         return env_action, np.concatenate([disp.reshape(-1), dp, dr, [-1.0]])
 
 
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    angle = math.acos(cos)
-    if angle < 1e-9:
-        return np.zeros(3)
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2 * math.sin(angle))
-    return axis * angle
-
-
 def demo_rollout(
-    env, planner: DemoPlanner, object_name: str, hand_in_object: np.ndarray, q_grasp: np.ndarray, *, on_step=None
+    env,
+    planner: DemoPlanner,
+    object_name: str,
+    hand_in_object: np.ndarray,
+    q_grasp: np.ndarray,
+    *,
+    rng: np.random.Generator | None = None,
+    on_step=None,
 ):
     """Run one demonstration in `env`, GraspEnv behind the observation transforms (no `AdapterTransform`).
 
@@ -199,22 +324,39 @@ def demo_rollout(
         planner: the hand's planner.
         object_name: the grasp's object (must be in the env's object set).
         hand_in_object: (4, 4) the grasp's hand frame pose in the object's frame; q_grasp: (C,) its joints.
+        rng: draws the start of "initial" demonstrations (default: seeded with 0).
         on_step: called with the env after the reset and after every step (e.g. to render a frame).
 
     Returns:
         (trajectory TensorDict [T] as `env.rollout` returns it, the plan).
     """
     base = env.base_env
-    # plan in the object frame for the start pose; the env places it on the settled object
-    plan0 = planner.plan(hand_in_object, np.zeros(3), q_grasp)
-    base.queue_episode(object_name, plan0.start_hand_pose, plan0.start_q)
+    hand_in_object = np.asarray(hand_in_object, dtype=np.float64)
+    if planner.cfg.start == "initial":
+        # the start is drawn around the object's centre with world axes (as the env draws its own); the object's
+        # settled orientation is not known before the reset, so the draw takes the object frame for the world's
+        rng = np.random.default_rng(0) if rng is None else rng
+        start, q0, _ = planner.sample_start(hand_in_object, np.zeros(3), q_grasp, base.cfg, rng)
+        base.queue_episode(object_name, start, q0, frame="centre")
+    else:
+        plan0 = planner.plan(hand_in_object, np.zeros(3), q_grasp)
+        base.queue_episode(object_name, plan0.start_hand_pose, plan0.start_q)
     td = env.reset()
     if on_step is not None:
         on_step(env)
     obj_pos, obj_quat = base.world.object_pose()
     T_obj = np.eye(4)
     T_obj[:3, :3], T_obj[:3, 3] = quat_to_matrix(obj_quat), obj_pos
-    plan = planner.plan(T_obj @ hand_in_object, obj_pos, q_grasp)
+    if planner.cfg.start == "initial":  # plan from where the env put the hand
+        root_pos, root_quat = base.world.base_target
+        T_root = np.eye(4)
+        T_root[:3, :3], T_root[:3, 3] = quat_to_matrix(root_quat), root_pos
+        start_pose = T_root @ np.linalg.inv(planner.root_in_hand)
+        plan = planner.plan(
+            T_obj @ hand_in_object, obj_pos, q_grasp, q_start=base.world.q_target, start_pose=start_pose
+        )
+    else:
+        plan = planner.plan(T_obj @ hand_in_object, obj_pos, q_grasp)
     steps = len(plan.q) - 1 + planner.cfg.stop_steps
     frames: list[TensorDictBase] = []
     for k in range(steps):

@@ -15,6 +15,7 @@ import logging
 import time
 from collections.abc import Callable
 
+import numpy as np
 from tensordict import TensorDictBase
 
 from crossgrasp import keys
@@ -92,6 +93,7 @@ def record_demos(
     config = config or RecordConfig()
     env = make_demo_env(spec, objects, config)
     planner = DemoPlanner(HandKinematics(spec, num_surface_points=256), config.demo)
+    rng = np.random.default_rng(config.seed)  # draws the demonstrations' starts
     done = set(store.done())
     jobs = []
     for name in objects.names:
@@ -110,11 +112,11 @@ def record_demos(
     start = time.perf_counter()
     try:
         for name, index, pose, q in jobs:
-            traj, _ = demo_rollout(env, planner, name, pose, q, on_step=on_step)
+            traj, plan = demo_rollout(env, planner, name, pose, q, rng=rng, on_step=on_step)
             last = traj[-1]
             ok = bool(last.get(("next", "success")))
             episodes_log.append(
-                {"object": name, "grasp": index, "steps": len(traj), "success": ok,
+                {"object": name, "grasp": index, "steps": len(traj), "success": ok, "legs": plan.legs,
                  "stopped": bool(last.get(("next", keys.STOPPED))), "q1": float(last.get(("next", keys.Q1)))}
             )  # fmt: skip
             successes += ok

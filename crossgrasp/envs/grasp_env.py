@@ -200,12 +200,14 @@ class GraspEnv(EnvBase):
         xx, yy = np.meshgrid(g, g, indexing="ij")
         return np.stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)], axis=1)
 
-    def queue_episode(self, object_name: str, hand_in_object: np.ndarray, q: np.ndarray) -> None:
+    def queue_episode(self, object_name: str, hand_in_object: np.ndarray, q: np.ndarray, frame: str = "object") -> None:
         """Make the next reset start on `object_name` with the hand at a given pose (for demonstrations).
 
         Args:
             object_name: an object of the env's set.
-            hand_in_object: (4, 4) the hand frame's pose in the settled object's frame.
+            hand_in_object: (4, 4) the hand frame's pose in the settled object's frame (`frame="object"`), or
+                relative to the settled object's centre with the world's axes (`frame="centre"`, how the env places
+                its own starts).
             q: (C,) initial joint angles (clipped into the limits).
 
         The queued episode is used once, by the next reset; training and test episodes follow as before.
@@ -218,7 +220,9 @@ class GraspEnv(EnvBase):
             raise ValueError(f"expected a (4, 4) hand pose and ({self.spec.dof},) joints, got {T.shape} and {q.shape}")
         if not (np.all(np.isfinite(T)) and np.all(np.isfinite(q))):
             raise ValueError("queue_episode: the hand pose or the joints have non-finite entries")
-        self._queued = (object_name, T, np.clip(q, self.spec.lower, self.spec.upper))
+        if frame not in ("object", "centre"):
+            raise ValueError(f"queue_episode: frame must be 'object' or 'centre', got {frame!r}")
+        self._queued = (object_name, T, np.clip(q, self.spec.lower, self.spec.upper), frame)
 
     def set_test_episode(self, index: int) -> None:
         """split="test": the next reset runs test episode `index` (object `index // 24`, fixed pose `index % 24`);
@@ -251,7 +255,7 @@ class GraspEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         queued, self._queued = getattr(self, "_queued", None), None
         if queued is not None:
-            name, hand_in_object, q0 = queued
+            name, hand_in_object, q0, frame = queued
             pose_i = -2
         else:
             name, pose_i, q0 = self._choose_episode()
@@ -262,7 +266,9 @@ class GraspEnv(EnvBase):
         centre = pos.copy()
         if pose_i == -2:
             T_obj = np.eye(4)
-            T_obj[:3, :3], T_obj[:3, 3] = quat_to_matrix(quat), pos
+            T_obj[:3, 3] = pos
+            if frame == "object":
+                T_obj[:3, :3] = quat_to_matrix(quat)
             T_hand = T_obj @ hand_in_object
         elif pose_i >= 0:
             T_hand = test_poses(centre, self.cfg.radius, self._palm_centre)[pose_i]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["matrix_to_quat", "quat_to_matrix", "rotvec_to_quat"]
+__all__ = ["matrix_to_quat", "quat_to_matrix", "quat_to_rotvec", "rotvec_to_matrix", "rotvec_to_quat"]
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -45,3 +45,20 @@ def rotvec_to_quat(rv: np.ndarray) -> np.ndarray:
     if angle < 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0])
     return np.concatenate([rv / angle * np.sin(angle / 2), [np.cos(angle / 2)]])
+
+
+def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """(4,) quaternion x y z w -> (3,) rotation vector of the shorter rotation (angle in [0, pi]); exact near pi."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q)
+    if q[3] < 0:
+        q = -q
+    s = float(np.linalg.norm(q[:3]))
+    if s < 1e-12:
+        return 2.0 * q[:3]  # first order: angle ~ 2 s
+    return q[:3] / s * (2.0 * np.arctan2(s, q[3]))
+
+
+def rotvec_to_matrix(rv: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector -> (3, 3) rotation matrix."""
+    return quat_to_matrix(rotvec_to_quat(rv))

@@ -73,11 +73,20 @@ class ReplaySettings:
 
 @dataclasses.dataclass(frozen=True)
 class DemoSettings:
-    """Demonstrations seeding the demo buffer: from a grasp store, before training starts."""
+    """Demonstrations seeding the demo buffer: from a grasp store, before training starts.
+
+    `start`: "initial" (the paper: each demonstration starts from the env's own start distribution and reaches the
+    pre-grasp first) or "pregrasp" (the predecessor's code: it starts at the pre-grasp); `crossgrasp.demos.episodes`.
+    """
 
     store: str | None = "data/grasps"
     episodes: int = 0
     per_object: int = 20
+    start: str = "initial"
+
+    def __post_init__(self) -> None:
+        if self.start not in ("initial", "pregrasp"):
+            raise ValueError(f"demos.start must be 'initial' or 'pregrasp', got {self.start!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -205,6 +205,7 @@ class Trainer:
     # -- demonstrations --------------------------------------------------------------------------------------------
     def seed_demos(self) -> dict:
         """Record `demos.episodes` demonstrations from the store into the demo buffer; returns the expert's stats."""
+        from crossgrasp.demos.episodes import DemoConfig
         from crossgrasp.demos.record import RecordConfig, record_demos
         from crossgrasp.demos.store import GraspStore
 
@@ -214,7 +215,7 @@ class Trainer:
         store = GraspStore(d.store, self.spec.name)
         rec = RecordConfig(
             grasps_per_object=d.per_object, ibs=self.cfg.observation.ibs(), num_surface_points=self.cfg.observation.num_surface_points,
-            seed=self.cfg.seed,
+            seed=self.cfg.seed, demo=DemoConfig(start=d.start),
         )  # fmt: skip
         objects = self.objects.subset([n for n in self.objects.names if n in set(store.done())])
         trajectories, stats = record_demos(
@@ -337,6 +338,8 @@ class Trainer:
             if bc:
                 log.info("behaviour cloning: %s", bc)
                 _atomic_json(self.out / "bc.json", {**bc, "updates": self.counters["bc_updates"]})
+                if cfg.eval.every_frames and not self.evals:  # the clone alone, before any SAC update
+                    log.info("evaluation of the cloned policy: %s", self.evaluate())
                 self.save()
         remaining = cfg.collector.total_frames - self.counters["frames"]
         loggers = [CSVLogger(exp_name="log", log_dir=str(self.out))]

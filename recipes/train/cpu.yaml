@@ -2,11 +2,11 @@
 #   crossgrasp train recipes/train/cpu.yaml            # starts, or with --resume continues runs/train/cpu
 #   crossgrasp train recipes/train/cpu.yaml --resume   # every chunk after the first
 # Smaller than the paper (labelled wherever its numbers appear): IBS v = 10 and 512 points instead of 20 and 4096,
-# the CPU-sized transformer (crossgrasp.models.ModelConfig defaults) instead of hidden 512, replay 60k + 20k instead
+# the CPU-sized transformer (crossgrasp.models.ModelConfig defaults) instead of hidden 512, replay 60k + 40k instead
 # of 100k + 50k.
 # Memory budget (benchmarks/bench_training.py measures a transition): ~53 KiB per transition at 512 IBS points, so
-# the two buffers at capacity hold 80k x 53 KiB ~ 4.1 GiB of RAM; each checkpoint writes them to replay/ (same size
-# on disk) plus ~10 MB of networks and optimiser states.
+# the two buffers at capacity hold 100k x 53 KiB ~ 5.0 GiB of RAM; each checkpoint writes them to replay-<frames>/
+# (same size on disk) plus ~10 MB of networks and optimiser states.
 hand: shadow
 objects: train
 objects_from_store: true   # train on the objects that have demonstrations (data/grasps/shadow)
@@ -30,12 +30,13 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md)
 replay:
   env_capacity: 60000
-  demo_capacity: 20000
+  demo_capacity: 40000
 demos:
   store: data/grasps
-  episodes: 400            # recorded before the first frame (20 min here: 316 episodes, 34.6k transitions, of which
-                           # the demo buffer keeps the last 20k)
+  episodes: 250            # recorded before the first frame (~160 steps each: ~40k transitions)
   per_object: 3
+  start: initial           # each demo starts from the env's own start distribution (the paper's interpolation
+                           # initial pose -> pre-grasp -> grasp); "pregrasp" is the predecessor's code
 adapter:                   # trained beside SAC, starting from the shipped self-supervised Shadow adapter
   kind: learned
   init: checkpoints/adapters/shadow.pt
