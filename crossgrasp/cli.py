@@ -98,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--objects", default="train", help="the object set the grasps are of")
         p.add_argument("--ibs-v", type=int, default=10, help="IBS grid resolution of the recorded observations")
         p.add_argument("--ibs-points", type=int, default=512, help="IBS points of the recorded observations")
+        p.add_argument(
+            "--start", choices=("initial", "pregrasp"), default="initial",
+            help="initial: from the env's start distribution via the pre-grasp (the paper); pregrasp: at the pre-grasp",
+        )  # fmt: skip
+        p.add_argument("--seed", type=int, default=0, help="seeds the env and the demonstrations' starts")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
     rec = dv.choices["record"]
     rec.add_argument("--episodes", type=int, default=None, help="at most this many episodes")
@@ -432,6 +437,7 @@ def _evaluate(args) -> int:
 def _demos(args) -> int:
     import json
 
+    from crossgrasp.demos.episodes import DemoConfig
     from crossgrasp.demos.record import RecordConfig, record_demos
     from crossgrasp.demos.store import GraspStore
     from crossgrasp.geometry.ibs import IBSConfig
@@ -451,6 +457,7 @@ def _demos(args) -> int:
         print(f"error: {len(missing)} objects of the store are not in set {args.objects!r} (e.g. {missing[0]})")
         return 2
     ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_points)
+    demo = DemoConfig(start=args.start)
     if args.action == "gif":
         from crossgrasp.viz.episode import follow_object, save_gif
 
@@ -466,7 +473,7 @@ def _demos(args) -> int:
         for k, (name, i) in enumerate(tries):
             frames: list = []
             _, stats = record_demos(
-                spec, _OneGrasp(store, name, i), objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs),
+                spec, _OneGrasp(store, name, i), objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs, demo=demo, seed=args.seed + k),
                 on_step=lambda env, frames=frames: frames.append(follow_object(env.base_env.world)),
             )  # fmt: skip
             if stats["successes"] or k == len(tries) - 1:
@@ -481,7 +488,7 @@ def _demos(args) -> int:
         return 0
     from crossgrasp.demos.replay import DemoSeededReplay
 
-    cfg = RecordConfig(grasps_per_object=args.per_object, ibs=ibs)
+    cfg = RecordConfig(grasps_per_object=args.per_object, ibs=ibs, demo=demo, seed=args.seed)
     trajectories, stats = record_demos(
         spec, store, objects.subset(have), cfg, progress=not args.no_progress, max_episodes=args.episodes
     )

@@ -134,6 +134,7 @@ def record_demos(
     episodes = len(trajectories)
     stats = {
         "hand": spec.name,
+        "start": config.demo.start,
         "episodes": episodes,
         "successes": successes,
         "success_rate": successes / episodes if episodes else 0.0,

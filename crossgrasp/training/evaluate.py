@@ -122,8 +122,8 @@ def evaluate_policy_file(
     from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
     from crossgrasp.training.config import ObservationSettings
+    from crossgrasp.training.env import make_grasp_env
     from crossgrasp.training.policy import load_policy, read_policy
-    from crossgrasp.training.trainer import make_grasp_env
 
     payload = read_policy(policy)
     obs = ObservationSettings(**payload["observation"])

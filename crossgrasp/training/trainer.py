@@ -45,11 +45,12 @@ from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
-from crossgrasp.training.config import ObservationSettings, TrainConfig
+from crossgrasp.training.config import TrainConfig
+from crossgrasp.training.env import make_grasp_env, make_train_env
 from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
 from crossgrasp.training.policy import save_policy
 
-__all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]
+__all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]  # the env factories: training.env
 
 log = logging.getLogger(__name__)
 
@@ -60,36 +61,6 @@ def stored_keys(config: TrainConfig) -> list:
     """What a transition keeps in the replay buffers: the models' inputs, the action, and the next step's."""
     obs = [keys.QPOS, keys.S_KEY, keys.IBS]  # qpos: the single variant's input, and the adapter's requests
     return [*obs, "action", *[("next", k) for k in (*obs, *_NEXT)]]
-
-
-def make_grasp_env(
-    hand, observation: ObservationSettings, objects, seed: int, *, adapter=None, split: str = "train",
-    max_steps: int = 200,
-):  # fmt: skip
-    """GraspEnv over `objects` behind the full transform chain with `observation`'s settings (IBS, hand cloud) and
-    `adapter` as the AdapterTransform's module (the Jacobian adapter when None)."""
-    from torchrl.envs import TransformedEnv
-
-    from crossgrasp.envs import GraspEnv
-    from crossgrasp.envs.grasp_env import EnvConfig
-    from crossgrasp.transforms import grasp_transforms
-
-    spec = load_hand(hand) if isinstance(hand, str) else hand
-    chain = grasp_transforms(
-        spec, ibs=observation.ibs(), num_surface_points=observation.num_surface_points, drop_intermediates=True,
-        seed=seed, adapter=adapter,
-    )  # fmt: skip
-    env = GraspEnv(hand=spec, objects=objects, split=split, seed=seed, config=EnvConfig(max_steps=max_steps))
-    return TransformedEnv(env, chain)
-
-
-def make_train_env(config: TrainConfig, objects, seed: int, adapter=None, split: str = "train", max_steps=None):
-    """`make_grasp_env` for a recipe (a module-level factory: worker processes of a multi-process collector build
-    their env with it)."""
-    return make_grasp_env(
-        config.hand, config.observation, objects, seed, adapter=adapter, split=split,
-        max_steps=max_steps or config.collector.max_steps,
-    )  # fmt: skip
 
 
 class Trainer:

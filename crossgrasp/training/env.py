@@ -1,0 +1,45 @@
+"""The training env: GraspEnv behind the full transform chain, as training, evaluation and the notebook build it.
+
+`make_grasp_env` takes the observation settings of a recipe; `make_train_env` takes a whole recipe and is the
+module-level factory that the worker processes of a multi-process collector build their env with.
+
+Example:
+    >>> # env = make_grasp_env("schunk_svh", ObservationSettings(), "smoke", seed=0, split="test", max_steps=20)
+"""
+
+from __future__ import annotations
+
+from crossgrasp.hands import load_hand
+from crossgrasp.training.config import ObservationSettings, TrainConfig
+
+__all__ = ["make_grasp_env", "make_train_env"]
+
+
+def make_grasp_env(
+    hand, observation: ObservationSettings, objects, seed: int, *, adapter=None, split: str = "train",
+    max_steps: int = 200,
+):  # fmt: skip
+    """GraspEnv over `objects` behind the full transform chain with `observation`'s settings (IBS, hand cloud) and
+    `adapter` as the AdapterTransform's module (the Jacobian adapter when None)."""
+    from torchrl.envs import TransformedEnv
+
+    from crossgrasp.envs import GraspEnv
+    from crossgrasp.envs.grasp_env import EnvConfig
+    from crossgrasp.transforms import grasp_transforms
+
+    spec = load_hand(hand) if isinstance(hand, str) else hand
+    chain = grasp_transforms(
+        spec, ibs=observation.ibs(), num_surface_points=observation.num_surface_points, drop_intermediates=True,
+        seed=seed, adapter=adapter,
+    )  # fmt: skip
+    env = GraspEnv(hand=spec, objects=objects, split=split, seed=seed, config=EnvConfig(max_steps=max_steps))
+    return TransformedEnv(env, chain)
+
+
+def make_train_env(config: TrainConfig, objects, seed: int, adapter=None, split: str = "train", max_steps=None):
+    """`make_grasp_env` for a recipe (a module-level factory: worker processes of a multi-process collector build
+    their env with it)."""
+    return make_grasp_env(
+        config.hand, config.observation, objects, seed, adapter=adapter, split=split,
+        max_steps=max_steps or config.collector.max_steps,
+    )  # fmt: skip
