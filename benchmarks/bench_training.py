@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def collect_rate(trainer, frames: int) -> tuple[float, object]:
     """Frames per second of `trainer`'s collector (first batch untimed), and the data collected."""
-    collector = trainer._collector(frames + trainer.cfg.collector.frames_per_batch)
+    collector = trainer.make_collector(frames + trainer.cfg.collector.frames_per_batch)
     it = iter(collector)
     batches = [next(it)]  # warm-up: env construction in workers, first IBS compile
     t0 = time.perf_counter()

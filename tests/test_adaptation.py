@@ -296,13 +296,13 @@ def test_corrupt_files_give_clear_errors(kins, tmp_path):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint at all")
     for path in (truncated, garbage):
-        with pytest.raises(CheckpointError, match="not a readable adapter checkpoint"):
+        with pytest.raises(CheckpointError, match="unreadable, not an adapter checkpoint"):
             load_adapter(path, spec)
     other = tmp_path / "other.pt"
     torch.save({"weights": torch.zeros(3)}, other)
     with pytest.raises(CheckpointError, match="not an adapter checkpoint: expected format"):
         load_adapter(other, spec)
-    with pytest.raises(FileNotFoundError, match="no adapter checkpoint"):
+    with pytest.raises(FileNotFoundError, match="expected an adapter checkpoint"):
         load_adapter(tmp_path / "missing.pt", spec)
 
 

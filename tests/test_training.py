@@ -173,7 +173,7 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         assert torch.allclose(actor(obs.clone())["action"], trainer.actor(obs.clone())["action"])
     (tmp_path / "broken.pt").write_bytes(b"nope")
-    with pytest.raises(CheckpointError, match="unreadable policy"):
+    with pytest.raises(CheckpointError, match="unreadable, not a policy file"):
         load_policy(tmp_path / "broken.pt", "allegro")
     # the file on its own drives a hand through its adapter on fixed test poses, with a GIF of one episode
     from crossgrasp.training.evaluate import evaluate_policy_file

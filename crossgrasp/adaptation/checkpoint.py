@@ -95,22 +95,31 @@ def save_adapter(path: str | os.PathLike, adapter: LearnedAdapter, meta: dict | 
     atomic_torch_save(checkpoint_payload(adapter, meta), path)
 
 
+def load_payload(path: str | os.PathLike, fmt: str, what: str, *, weights_only: bool) -> dict:
+    """A torch file's dict whose "format" is `fmt`; `what` names the kind with its article ("an adapter checkpoint").
+
+    Raises `FileNotFoundError` when the file is missing and `CheckpointError` when it cannot be read (truncated,
+    corrupt, not a torch file) or is another kind of file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no file at {path} (expected {what})")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=weights_only)
+    except Exception as e:  # truncated zip, bad pickle, not a torch file at all, disallowed globals, ...
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise CheckpointError(
+            f"{path}: unreadable, not {what} (truncated, corrupt, or not a torch file): {type(e).__name__}: {first}"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(f"{path} is not {what}: expected format {fmt!r}, found {found!r}")
+    return payload
+
+
 def read_checkpoint(path: str | os.PathLike) -> dict:
     """Load and sanity-check a checkpoint file into its payload dict (see the module docstring); raises
     `FileNotFoundError` for a missing file and `CheckpointError` for one that is not a readable adapter checkpoint."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no adapter checkpoint at {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # truncated zip, bad pickle, not a torch file at all, disallowed globals, ...
-        raise CheckpointError(
-            f"{path} is not a readable adapter checkpoint (truncated, corrupt, or not written by save_adapter): "
-            f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-        ) from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-        raise CheckpointError(f"{path} is not an adapter checkpoint: expected format {FORMAT!r}, found {found!r}")
+    payload = load_payload(path, FORMAT, "an adapter checkpoint", weights_only=True)
     if payload.get("version") != VERSION:
         raise CheckpointError(
             f"{path} has checkpoint version {payload.get('version')!r}; this crossgrasp reads version {VERSION}"

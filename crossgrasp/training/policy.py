@@ -13,7 +13,7 @@ import os
 
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save
+from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload
 from crossgrasp.hands import load_hand
 from crossgrasp.hands.spec import HandSpec
 from crossgrasp.models import ModelConfig, make_actor
@@ -38,15 +38,7 @@ def save_policy(path: str | os.PathLike, actor, model: ModelConfig, *, observati
 
 def read_policy(path: str | os.PathLike) -> dict:
     """The payload of a policy file, checked (a clear `CheckpointError` when it is not one)."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"policy file {path} not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:
-        raise CheckpointError(f"{path}: unreadable policy file ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(payload, dict) or payload.get("format") != POLICY_FORMAT:
-        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-        raise CheckpointError(f"{path}: not a crossgrasp policy file (format {found!r}, expected {POLICY_FORMAT!r})")
+    payload = load_payload(path, POLICY_FORMAT, "a policy file", weights_only=False)
     for k in ("model", "observation", "actor", "meta"):
         if k not in payload:
             raise CheckpointError(f"{path}: policy file without {k!r}")

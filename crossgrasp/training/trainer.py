@@ -39,7 +39,7 @@ import torch
 from tensordict import TensorDictBase
 
 from crossgrasp import keys
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, save_adapter
+from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload, save_adapter
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
@@ -141,7 +141,8 @@ class Trainer:
     def _make_env(self, seed: int | None = None):
         return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed, self.adapter_module)
 
-    def _collector(self, remaining: int):
+    def make_collector(self, remaining: int):
+        """The recipe's collector for `remaining` frames (in process, multi-process sync or async, or Ray)."""
         from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 
         c = self.cfg.collector
@@ -319,7 +320,7 @@ class Trainer:
         last: dict[str, float] = {}
         if remaining <= 0:
             return {**self.counters, **last}
-        collector = self._collector(remaining)
+        collector = self.make_collector(remaining)
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -441,12 +442,7 @@ class Trainer:
     def load(self) -> None:
         """Restore from `out/checkpoint.pt` (refused with a message when it is not this run's or is broken)."""
         path = self.out / "checkpoint.pt"
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from exc
-        if not isinstance(state, dict) or state.get("format") != "crossgrasp-sac-1":
-            raise CheckpointError(f"{path}: not a crossgrasp SAC checkpoint (format {state.get('format')!r})")
+        state = load_payload(path, "crossgrasp-sac-1", "a crossgrasp SAC checkpoint", weights_only=False)
         if state["hand"] != self.spec.name:
             raise CheckpointError(f"{path}: a checkpoint of hand {state['hand']!r}, this run trains {self.spec.name!r}")
         mine, theirs = self.cfg.as_dict(), state["config"]
