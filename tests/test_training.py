@@ -42,6 +42,20 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
 
     bc = json.loads((tmp_path / "bc.json").read_text())
     assert result["bc_updates"] == bc["updates"] == 30 and bc["bc_loss_last"] < bc["bc_loss_first"]
+    # a second run seeds its demo buffer from the first run's saved replay instead of recording again
+    (saved,) = tmp_path.glob("replay-*")
+    reuse = [f"demos.from_replay={saved}", "collector.total_frames=16", "sac.bc_updates=0", "eval.every_frames=0"]
+    second = Trainer(_cfg(tmp_path / "second", *reuse))
+    second.run()
+    n = len(trainer.replay.demo)
+    assert len(second.replay.demo) == n
+    assert torch.equal(second.replay.demo.storage[:n]["action"], trainer.replay.demo.storage[:n]["action"])
+    stats = json.loads((tmp_path / "second" / "demos.json").read_text())
+    assert stats["transitions"] == n and stats["from_replay"] == str(saved)
+    with pytest.raises(ValueError, match=r"shape \(64, 13\).*makes \(32, 13\)"):  # other IBS settings: refused
+        Trainer(_cfg(tmp_path / "third", *reuse, "observation.ibs_points=32")).run()
+    with pytest.raises(ValueError, match="more than this buffer"):
+        Trainer(_cfg(tmp_path / "fourth", *reuse, "replay.demo_capacity=4")).run()
 
 
 def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):

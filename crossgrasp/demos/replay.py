@@ -121,8 +121,9 @@ class DemoSeededReplay:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
 
-    def load(self, path: str | os.PathLike) -> None:
-        """Read buffers written by `save` (into buffers of any capacity that holds them)."""
+    def load(self, path: str | os.PathLike, parts: tuple[str, ...] = ("env", "demo")) -> None:
+        """Read buffers written by `save` (into buffers of any capacity that holds them); `parts` picks which
+        (("demo",): only the demonstrations, e.g. to seed another run with them)."""
         path = Path(path)
         sizes_file = path / "sizes.txt"
         if not sizes_file.exists():
@@ -135,6 +136,8 @@ class DemoSeededReplay:
                 name, n, *cap = line.split()
                 sizes[name] = (int(n), int(cap[0]) if cap else int(n))
         for name, rb in (("env", self.env), ("demo", self.demo)):
+            if name not in parts:
+                continue
             n, cap = sizes.get(name, (0, 0))
             if n > rb.storage.max_size:
                 raise ValueError(

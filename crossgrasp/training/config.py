@@ -60,6 +60,7 @@ class SACSettings:
     init_random_frames: int = 0
     bc_updates: int = 0  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
     bc_batch_size: int = 64
+    bc_stop_weight: float = 1.0  # the stop's squared error counts this much beside the mean over the motion coordinates
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,12 +78,15 @@ class DemoSettings:
 
     `start`: "initial" (the paper: each demonstration starts from the env's own start distribution and reaches the
     pre-grasp first) or "pregrasp" (the predecessor's code: it starts at the pre-grasp); `crossgrasp.demos.episodes`.
+    `from_replay`: instead of recording, take the demo buffer of a saved replay (a run's `replay-<frames>` folder or
+    `crossgrasp demos record`'s `buffer`), recorded with the same hand and observation settings (checked).
     """
 
     store: str | None = "data/grasps"
     episodes: int = 0
     per_object: int = 20
     start: str = "initial"
+    from_replay: str | None = None
 
     def __post_init__(self) -> None:
         if self.start not in ("initial", "pregrasp"):

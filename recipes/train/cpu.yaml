@@ -28,6 +28,7 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   init_random_frames: 0    # the demo buffer replaces random exploration
   bc_updates: 3000         # NOT the paper: behaviour cloning of the actor on the demo buffer before SAC, because
   bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md)
+  bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
 replay:
   env_capacity: 60000
   demo_capacity: 40000
@@ -35,6 +36,7 @@ demos:
   store: data/grasps
   episodes: 250            # recorded before the first frame (~160 steps each: ~40k transitions)
   per_object: 3
+  # from_replay: runs/demos/shadow_cpu_buffer   # reuse a saved demo buffer instead of recording (checked)
   start: initial           # each demo starts from the env's own start distribution (the paper's interpolation
                            # initial pose -> pre-grasp -> grasp); "pregrasp" is the predecessor's code
 adapter:                   # trained beside SAC, starting from the shipped self-supervised Shadow adapter
