@@ -61,6 +61,7 @@ class SACSettings:
     bc_updates: int = 0  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
     bc_batch_size: int = 64
     bc_stop_weight: float = 1.0  # the stop's squared error counts this much beside the mean over the motion coordinates
+    bc_stop_share: float = 0.125  # this share of each cloning batch is drawn from the demo transitions that stop
 
 
 @dataclasses.dataclass(frozen=True)

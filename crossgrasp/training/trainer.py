@@ -260,9 +260,11 @@ class Trainer:
     def pretrain_bc(self) -> dict[str, float]:
         """`sac.bc_updates` steps of the actor's deterministic action toward the demo buffer's actions (squared error
         in units of the action bounds: the mean over the motion coordinates plus `bc_stop_weight` x the stop's), with
-        its own Adam; not in the paper, off unless the recipe asks. The stop has a term of its own because it is one
-        coordinate of 6K + 7, -1 on ~93 % of the demo steps: averaged with the rest, a clone that never stops costs
-        almost nothing (measured: the clone of a plain mean never stopped in 24 held-out episodes).
+        its own Adam; not in the paper, off unless the recipe asks. The stop has a term of its own, in which the
+        transitions that stop and those that go on weigh half each, and `bc_stop_share` of every batch is drawn from the
+        stopping transitions: a demonstration stops at its first stop step (the env stops with probability = the
+        stop value once the hand touches), so ~1 transition in 150 has stop +1, and a clone of a plain mean never
+        stops (measured: stop values <= -0.89 along a whole episode, no stop in 24 held-out episodes).
 
         It starts SAC from a policy that already reaches and closes like the demonstrations, which a short CPU budget
         cannot afford to discover; the critic still learns from scratch (on mostly demo transitions at first)."""
@@ -282,13 +284,25 @@ class Trainer:
 
             bar = tqdm(total=sac.bc_updates, initial=self.counters["bc_updates"], desc="behaviour cloning")
         losses = []
+        demos = self.replay.demo.storage[: len(self.replay.demo)]
+        stops = torch.nonzero(demos.get("action")[:, -1] > 0).flatten()  # the transitions that stop
+        n_stop = round(sac.bc_batch_size * sac.bc_stop_share) if len(stops) else 0
+        gen = torch.Generator().manual_seed(self.cfg.seed + self.counters["bc_updates"])
         for _ in range(todo):
-            batch = self.replay.demo.sample(sac.bc_batch_size)
+            batch = self.replay.demo.sample(sac.bc_batch_size - n_stop)
+            if n_stop:
+                pick = stops[torch.randint(len(stops), (n_stop,), generator=gen)]
+                batch = torch.cat([batch.select(*demos.keys(True, True)), demos[pick]])
             target = batch.get("action")
             with set_exploration_type(ExplorationType.DETERMINISTIC):
                 action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
             err = ((action - target) / scale) ** 2
-            loss = err[..., :-1].mean() + sac.bc_stop_weight * err[..., -1].mean()  # the stop: its own term
+            positive, stop_err = target[..., -1] > 0, err[..., -1]
+            if bool(positive.any()) and not bool(positive.all()):  # the stop: each class (stop / go on) weighs half
+                stop_term = 0.5 * (stop_err[positive].mean() + stop_err[~positive].mean())
+            else:
+                stop_term = stop_err.mean()
+            loss = err[..., :-1].mean() + sac.bc_stop_weight * stop_term
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
