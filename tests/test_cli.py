@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import SHIPPED, TOY_YAML
 from PIL import Image
 
@@ -35,6 +36,7 @@ def test_hands_show_unknown_hand_fails_cleanly(capsys):
         raise AssertionError("expected a ValueError")
 
 
+@pytest.mark.timeout(900)  # the whole `make demo` (gallery, a demonstration, four policy episodes); ~3 min when alone
 def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
