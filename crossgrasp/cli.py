@@ -472,8 +472,9 @@ def _demos(args) -> int:
         tries = tries[args.grasp : args.grasp + 1] if args.object else tries[: args.tries]
         for k, (name, i) in enumerate(tries):
             frames: list = []
+            one = RecordConfig(grasps_per_object=1, ibs=ibs, demo=demo, seed=args.seed + k)
             _, stats = record_demos(
-                spec, _OneGrasp(store, name, i), objects.subset([name]), RecordConfig(grasps_per_object=1, ibs=ibs, demo=demo, seed=args.seed + k),
+                spec, _OneGrasp(store, name, i), objects.subset([name]), one,
                 on_step=lambda env, frames=frames: frames.append(follow_object(env.base_env.world)),
             )  # fmt: skip
             if stats["successes"] or k == len(tries) - 1:

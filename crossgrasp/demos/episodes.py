@@ -42,7 +42,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import step_mdp
 
-from crossgrasp.envs.poses import initial_pose
+from crossgrasp.envs.poses import sample_start_joints, sample_start_pose
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
 from crossgrasp.hands import HandKinematics, load_hand  # noqa: F401  (load_hand: used by the docstring example)
 
@@ -140,13 +140,9 @@ class DemoPlanner:
         """Steps to go q0 -> q1 linearly within the joint and key point bounds."""
         cfg = self.cfg
         n = max(1, math.ceil(np.abs(q1 - q0).max() / (cfg.margin * cfg.max_joint)))
-        while n < 10_000:
-            qs = q0 + (q1 - q0) * np.linspace(0, 1, n + 1)[:, None]
-            disp = np.abs(np.diff(self.key_points(qs), axis=0)).max()
-            if disp <= cfg.margin * cfg.max_keypoint:
-                return n
-            n = math.ceil(n * disp / (cfg.margin * cfg.max_keypoint)) + 1
-        raise RuntimeError("DemoPlanner: no step count keeps the key point displacements within the bound")
+        return self._steps_within(
+            lambda s: self.key_points(q0 + (q1 - q0) * s[:, None]), cfg.margin * cfg.max_keypoint, n
+        )
 
     def _steps_within(self, path, bound: float, n: int) -> int:
         """The fewest steps n' >= n with every coordinate of `path(s)` (s in [0, 1]) moving at most `bound` per step."""
@@ -267,14 +263,10 @@ class DemoPlanner:
         """
         cfg = self.cfg
         centre = np.asarray(object_centre, dtype=np.float64)
-        lo, hi = np.deg2rad(env_config.elevation_range_deg)
-        rest = np.asarray(self.kin.spec.rest_pose, dtype=np.float64)
         best = None
         for _ in range(max(1, cfg.start_tries)):
-            radius = env_config.radius * rng.uniform(1 - env_config.radius_jitter, 1 + env_config.radius_jitter)
-            T0 = initial_pose(centre, radius, rng.uniform(lo, hi), rng.uniform(0, 2 * np.pi), self.palm_centre)
-            noise = rng.uniform(-env_config.joint_noise, env_config.joint_noise, size=len(rest))
-            q0 = np.clip(rest + noise, self.lower, self.upper)
+            T0 = sample_start_pose(rng, centre, self.palm_centre, env_config)
+            q0 = sample_start_joints(rng, self.kin.spec.rest_pose, self.lower, self.upper, env_config)
             steps = len(self.plan(hand_pose, centre, q_grasp, q_start=q0, start_pose=T0).q) - 1 + cfg.stop_steps
             if best is None or steps < best[2]:
                 best = (T0, q0, steps)

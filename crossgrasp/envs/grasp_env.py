@@ -33,7 +33,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from crossgrasp import keys
-from crossgrasp.envs.poses import initial_pose, test_poses
+from crossgrasp.envs.poses import sample_start_joints, sample_start_pose, test_poses
 from crossgrasp.envs.specs import done_spec
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
@@ -242,8 +242,7 @@ class GraspEnv(EnvBase):
             obj_i, pose_i = divmod(self._episode % (len(names) * 24), 24)
             return names[obj_i], pose_i, q0  # the pose needs the settled object; see _reset
         name = names[int(self.rng.integers(len(names)))]
-        noise = self.rng.uniform(-self.cfg.joint_noise, self.cfg.joint_noise, size=self.spec.dof)
-        return name, -1, np.clip(q0 + noise, self.spec.lower, self.spec.upper)
+        return name, -1, sample_start_joints(self.rng, q0, self.spec.lower, self.spec.upper, self.cfg)
 
     def _object_scene_points(self) -> tuple[np.ndarray, np.ndarray]:
         pts, normals = self._asset.surface_points()
@@ -273,11 +272,7 @@ class GraspEnv(EnvBase):
         elif pose_i >= 0:
             T_hand = test_poses(centre, self.cfg.radius, self._palm_centre)[pose_i]
         else:
-            lo, hi = np.deg2rad(self.cfg.elevation_range_deg)
-            radius = self.cfg.radius * self.rng.uniform(1 - self.cfg.radius_jitter, 1 + self.cfg.radius_jitter)
-            elev = self.rng.uniform(lo, hi)
-            azim = self.rng.uniform(0, 2 * np.pi)
-            T_hand = initial_pose(centre, radius, elev, azim, self._palm_centre)
+            T_hand = sample_start_pose(self.rng, centre, self._palm_centre, self.cfg)
         T_root = T_hand @ self._root_in_hand  # root link pose = hand frame pose x (root in the hand frame)
         self.world.reset_hand(T_root[:3, 3], matrix_to_quat(T_root[:3, :3]), q0)
         self._obj_points_local, self._obj_normals_local = self._object_scene_points()

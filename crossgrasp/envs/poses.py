@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TEST_AZIMUTHS", "TEST_ELEVATIONS_DEG", "initial_pose", "test_poses"]
+__all__ = [
+    "TEST_AZIMUTHS",
+    "TEST_ELEVATIONS_DEG",
+    "initial_pose",
+    "sample_start_joints",
+    "sample_start_pose",
+    "test_poses",
+]
 
 TEST_ELEVATIONS_DEG = (30.0, 50.0, 70.0)
 TEST_AZIMUTHS = 8
@@ -46,3 +53,20 @@ def test_poses(centre: np.ndarray, radius: float, palm_centre: np.ndarray) -> li
         for e in TEST_ELEVATIONS_DEG
         for a in range(TEST_AZIMUTHS)
     ]
+
+
+def sample_start_pose(rng: np.random.Generator, centre: np.ndarray, palm_centre: np.ndarray, config) -> np.ndarray:
+    """A training start (4, 4): radius `config.radius` x U[1 - jitter, 1 + jitter], elevation uniform in
+    `config.elevation_range_deg`, azimuth uniform (drawn in that order); `config` is an `EnvConfig` or alike."""
+    lo, hi = np.deg2rad(config.elevation_range_deg)
+    radius = config.radius * rng.uniform(1 - config.radius_jitter, 1 + config.radius_jitter)
+    elev = rng.uniform(lo, hi)
+    azim = rng.uniform(0, 2 * np.pi)
+    return initial_pose(centre, radius, elev, azim, palm_centre)
+
+
+def sample_start_joints(rng: np.random.Generator, rest, lower, upper, config) -> np.ndarray:
+    """Training start joints: `rest` + U[-config.joint_noise, config.joint_noise], clipped into [lower, upper]."""
+    rest = np.asarray(rest, dtype=np.float64)
+    noise = rng.uniform(-config.joint_noise, config.joint_noise, size=len(rest))
+    return np.clip(rest + noise, lower, upper)
