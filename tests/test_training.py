@@ -45,8 +45,24 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
     # a second run seeds its demo buffer from the first run's saved replay instead of recording again
     (saved,) = tmp_path.glob("replay-*")
     reuse = [f"demos.from_replay={saved}", "collector.total_frames=16", "sac.bc_updates=0", "eval.every_frames=0"]
-    second = Trainer(_cfg(tmp_path / "second", *reuse))
-    second.run()
+    second = Trainer(_cfg(tmp_path / "second", *reuse, "sac.bc_weight=2.0"))
+    assert "loss_bc" in second.run()
+    # cloning beside SAC (sac.bc_weight) keeps pulling the actor toward the demos while SAC updates it
+    torch.manual_seed(1)
+    probe = second._bc_batch()
+    with torch.no_grad():
+        before = float(second._bc_loss(probe))
+    for _ in range(40):
+        figures = second.update()
+    with torch.no_grad():
+        after = float(second._bc_loss(probe))
+    assert torch.isfinite(torch.tensor(figures["loss_bc"])) and after < 0.8 * before, (before, after)
+    # the cloning optimiser is in the checkpoint: a resumed cloning continues its Adam
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert state["bc_optim"] is not None and second.bc_optim is None
+    resumed = Trainer(_cfg(tmp_path, "sac.bc_updates=40"))
+    resumed.load()
+    assert resumed.bc_optim is not None and resumed.counters["bc_updates"] == 30
     n = len(trainer.replay.demo)
     assert len(second.replay.demo) == n
     assert torch.equal(second.replay.demo.storage[:n]["action"], trainer.replay.demo.storage[:n]["action"])
@@ -94,6 +110,10 @@ def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
         _cfg(tmp_path, "sac.batchsize=3")
     with pytest.raises(ValueError, match=r"section\.field=value"):
         _cfg(tmp_path, "nonsense")
+    with pytest.raises(ValueError, match=r"bc_stop_share must be in \[0, 1\), got 1.5"):
+        _cfg(tmp_path, "sac.bc_stop_share=1.5")
+    with pytest.raises(ValueError, match="must be >= 0, got -1, "):
+        _cfg(tmp_path, "sac.bc_weight=-1")
 
 
 def test_two_env_processes_collect_for_one_learner(tmp_path):

@@ -62,6 +62,16 @@ class SACSettings:
     bc_batch_size: int = 64
     bc_stop_weight: float = 1.0  # the stop's squared error counts this much beside the mean over the motion coordinates
     bc_stop_share: float = 0.125  # this share of each cloning batch is drawn from the demo transitions that stop
+    bc_weight: float = 0.0  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
+
+    def __post_init__(self) -> None:
+        if self.bc_weight < 0 or self.bc_stop_weight < 0 or self.bc_updates < 0:
+            raise ValueError(
+                f"sac.bc_weight, sac.bc_stop_weight and sac.bc_updates must be >= 0, got {self.bc_weight}, "
+                f"{self.bc_stop_weight}, {self.bc_updates}"
+            )
+        if not 0 <= self.bc_stop_share < 1:
+            raise ValueError(f"sac.bc_stop_share must be in [0, 1), got {self.bc_stop_share}")
 
 
 @dataclasses.dataclass(frozen=True)

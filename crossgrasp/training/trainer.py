@@ -119,6 +119,9 @@ class Trainer:
         }  # fmt: skip
         self.evals: list[dict] = []
         self.keys = stored_keys(config)
+        self.bc_optim: torch.optim.Optimizer | None = None  # behaviour cloning's own Adam (pretrain_bc)
+        self._demo_stops = None  # (demo buffer size, indices of its transitions that stop)
+        self._action_scale = None
 
     # -- construction ----------------------------------------------------------------------------------------------
     def _objects(self):
@@ -233,13 +236,24 @@ class Trainer:
 
     # -- one update ------------------------------------------------------------------------------------------------
     def update(self) -> dict[str, float]:
-        batch = self.replay.sample(self.cfg.sac.batch_size)
+        """One SAC update (and the adapter's share of updates). With `sac.bc_weight` > 0 the actor's objective is
+        SAC's actor loss divided by its own magnitude (~ |Q|, detached) plus `bc_weight` x the cloning loss on a demo
+        batch (TD3+BC's normalisation, Fujimoto & Gu 2021; not in the paper): the clone is kept while the critic
+        learns, instead of being traded away for a critic that is still wrong."""
+        sac = self.cfg.sac
+        batch = self.replay.sample(sac.batch_size)
         out = self.loss(batch)
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        actor_loss = out["loss_actor"]
+        bc = None
+        if sac.bc_weight > 0 and len(self.replay.demo):
+            bc = self._bc_loss(self._bc_batch())
+            actor_loss = actor_loss / actor_loss.detach().abs().clamp_min(1.0) + sac.bc_weight * bc
+        total = actor_loss + out["loss_qvalue"] + out["loss_alpha"]
         if not torch.isfinite(total):
             raise FloatingPointError(
                 f"non-finite SAC loss at update {self.counters['updates']}: "
                 + ", ".join(f"{k}={float(out[k]):.3g}" for k in ("loss_actor", "loss_qvalue", "loss_alpha"))
+                + ("" if bc is None else f", loss_bc={float(bc):.3g}")
             )
         for opt in self.optim.values():
             opt.zero_grad(set_to_none=True)
@@ -249,6 +263,8 @@ class Trainer:
         self.updater.step()
         self.counters["updates"] += 1
         figures = {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+        if bc is not None:
+            figures["loss_bc"] = float(bc.detach())
         if self.cotrain is not None and self.cfg.adapter.trained:
             credit = self.counters["frames"] * self.cfg.adapter.updates_per_frame - self.counters["adapter_updates"]
             for _ in range(int(credit)):
@@ -257,60 +273,79 @@ class Trainer:
         return figures
 
     # -- behaviour cloning ----------------------------------------------------------------------------------------
+    def _bc_batch(self) -> TensorDictBase:
+        """`sac.bc_batch_size` demo transitions, `bc_stop_share` of them drawn from those that stop (the torch RNG,
+        which checkpoints keep: a resumed run draws what an uninterrupted one would)."""
+        sac = self.cfg.sac
+        if self._demo_stops is None or self._demo_stops[0] != len(self.replay.demo):
+            actions = self.replay.demo.storage[: len(self.replay.demo)].get("action")
+            self._demo_stops = (len(self.replay.demo), torch.nonzero(actions[:, -1] > 0).flatten())
+        stops = self._demo_stops[1]
+        n_stop = round(sac.bc_batch_size * sac.bc_stop_share) if len(stops) else 0
+        batch = self.replay.demo.sample(sac.bc_batch_size - n_stop)
+        if not n_stop:
+            return batch
+        extra = self.replay.demo.storage[stops[torch.randint(len(stops), (n_stop,))]]
+        return torch.cat([batch.select(*extra.keys(True, True)), extra])
+
+    def _bc_loss(self, batch: TensorDictBase) -> torch.Tensor:
+        """The actor's deterministic action against the batch's actions: squared error in units of the action bounds,
+        the mean over the motion coordinates plus `bc_stop_weight` x the stop's, in which the transitions that stop
+        and those that go on weigh half each."""
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        if self._action_scale is None:
+            from crossgrasp.models.factory import action_bounds
+
+            self._action_scale = action_bounds(self.spec, self.cfg.model)  # every coordinate in [-1, 1] units
+        target = batch.get("action")
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
+        err = ((action - target) / self._action_scale) ** 2
+        positive, stop_err = target[..., -1] > 0, err[..., -1]
+        if bool(positive.any()) and not bool(positive.all()):  # the stop: each class (stop / go on) weighs half
+            stop_term = 0.5 * (stop_err[positive].mean() + stop_err[~positive].mean())
+        else:
+            stop_term = stop_err.mean()
+        return err[..., :-1].mean() + self.cfg.sac.bc_stop_weight * stop_term
+
     def pretrain_bc(self) -> dict[str, float]:
-        """`sac.bc_updates` steps of the actor's deterministic action toward the demo buffer's actions (squared error
-        in units of the action bounds: the mean over the motion coordinates plus `bc_stop_weight` x the stop's), with
-        its own Adam; not in the paper, off unless the recipe asks. The stop has a term of its own, in which the
-        transitions that stop and those that go on weigh half each, and `bc_stop_share` of every batch is drawn from the
-        stopping transitions: a demonstration stops at its first stop step (the env stops with probability = the
-        stop value once the hand touches), so ~1 transition in 150 has stop +1, and a clone of a plain mean never
-        stops (measured: stop values <= -0.89 along a whole episode, no stop in 24 held-out episodes).
+        """`sac.bc_updates` steps of the actor toward the demo buffer's actions (`_bc_loss` on `_bc_batch`es), with
+        its own Adam (kept in checkpoints, which are written every `checkpoint.every_seconds` here too: a long
+        cloning resumes); not in the paper, off unless the recipe asks. The stop has a term of its own and
+        `bc_stop_share` of every batch stops: a demonstration stops at its first stop step (the env stops with
+        probability = the stop value once the hand touches), so ~1 transition in 150 has stop +1, and a clone of a
+        plain mean never stops (measured: stop values <= -0.89 along a whole episode, no stop in 24 held-out
+        episodes).
 
         It starts SAC from a policy that already reaches and closes like the demonstrations, which a short CPU budget
         cannot afford to discover; the critic still learns from scratch (on mostly demo transitions at first)."""
-        from torchrl.envs.utils import ExplorationType, set_exploration_type
-
         sac = self.cfg.sac
         todo = sac.bc_updates - self.counters["bc_updates"]
         if todo <= 0 or not len(self.replay.demo):
             return {}
-        from crossgrasp.models.factory import action_bounds
-
-        scale = action_bounds(self.spec, self.cfg.model)  # the action's bounds: every coordinate in [-1, 1] units
-        opt = torch.optim.Adam(self.actor.parameters(), lr=sac.lr_actor)
+        if self.bc_optim is None:
+            self.bc_optim = torch.optim.Adam(self.actor.parameters(), lr=sac.lr_actor)
         bar = None
         if self.progress:
             from tqdm import tqdm
 
             bar = tqdm(total=sac.bc_updates, initial=self.counters["bc_updates"], desc="behaviour cloning")
         losses = []
-        demos = self.replay.demo.storage[: len(self.replay.demo)]
-        stops = torch.nonzero(demos.get("action")[:, -1] > 0).flatten()  # the transitions that stop
-        n_stop = round(sac.bc_batch_size * sac.bc_stop_share) if len(stops) else 0
-        gen = torch.Generator().manual_seed(self.cfg.seed + self.counters["bc_updates"])
+        every, t_ckpt = self.cfg.checkpoint.every_seconds, time.monotonic()
         for _ in range(todo):
-            batch = self.replay.demo.sample(sac.bc_batch_size - n_stop)
-            if n_stop:
-                pick = stops[torch.randint(len(stops), (n_stop,), generator=gen)]
-                batch = torch.cat([batch.select(*demos.keys(True, True)), demos[pick]])
-            target = batch.get("action")
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
-            err = ((action - target) / scale) ** 2
-            positive, stop_err = target[..., -1] > 0, err[..., -1]
-            if bool(positive.any()) and not bool(positive.all()):  # the stop: each class (stop / go on) weighs half
-                stop_term = 0.5 * (stop_err[positive].mean() + stop_err[~positive].mean())
-            else:
-                stop_term = stop_err.mean()
-            loss = err[..., :-1].mean() + sac.bc_stop_weight * stop_term
-            opt.zero_grad(set_to_none=True)
+            loss = self._bc_loss(self._bc_batch())
+            self.bc_optim.zero_grad(set_to_none=True)
             loss.backward()
-            opt.step()
+            self.bc_optim.step()
             losses.append(float(loss.detach()))
             self.counters["bc_updates"] += 1
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(loss=f"{losses[-1]:.4f}")
+            if every > 0 and time.monotonic() - t_ckpt >= every and self.counters["bc_updates"] < sac.bc_updates:
+                self.save()
+                t_ckpt = time.monotonic()
         if bar is not None:
             bar.close()
         return {"bc_loss_first": losses[0], "bc_loss_last": float(np.mean(losses[-20:]))}
@@ -456,6 +491,7 @@ class Trainer:
             "code": self.code,
             "loss": self.loss.state_dict(),
             "optim": {k: o.state_dict() for k, o in self.optim.items()},
+            "bc_optim": None if self.bc_optim is None else self.bc_optim.state_dict(),
             "counters": dict(self.counters),
             "adapter": None if self.cotrain is None else self.cotrain.state_dict(),
             "evals": list(self.evals),
@@ -502,6 +538,9 @@ class Trainer:
             self.loss.load_state_dict(state["loss"])
             for k, o in self.optim.items():
                 o.load_state_dict(state["optim"][k])
+            if state.get("bc_optim") is not None:
+                self.bc_optim = torch.optim.Adam(self.actor.parameters(), lr=self.cfg.sac.lr_actor)
+                self.bc_optim.load_state_dict(state["bc_optim"])
         except (RuntimeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"{path}: does not fit this run's networks: {exc}") from exc
         self.replay.load(self.out / state.get("replay_dir", "replay"))

@@ -26,9 +26,12 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   batch_size: 32
   updates_per_frame: 0.5   # ... except 1 update per 2 frames: updates are this machine's bottleneck
   init_random_frames: 0    # the demo buffer replaces random exploration
-  bc_updates: 3000         # NOT the paper: behaviour cloning of the actor on the demo buffer before SAC, because
-  bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md)
+  bc_updates: 15000        # NOT the paper: behaviour cloning of the actor on the demo buffer before SAC, because
+  bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md);
+                           # 3000 (run v2) left the cloning loss at 0.37, still falling
   bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
+  bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
+                           # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
 replay:
   env_capacity: 60000
   demo_capacity: 40000
