@@ -83,6 +83,31 @@ def from_store(root: str, hand: str) -> dict:
         "grasps_per_object_median": s["grasps_per_object"]["median"],
         "q1_median": s["q1"]["p50"],
         "seconds_per_object_median": float(np.median([m["seconds"] for m in metas])) if metas else 0.0,
+        **ceilings(metas),
+    }
+
+
+def ceilings(metas: list[dict]) -> dict:
+    """Where a worker's time goes and what that bounds: of the objects that record their optimisation time
+    (`synth_seconds`), the seconds per kept grasp spent optimising and outside it (settling and the PyBullet lift
+    tests), and two upper bounds on grasps per minute per worker: with the optimisation free, and with, on top of
+    that, a perfect filter that sends to validation only the candidates that will be kept (so each kept grasp costs
+    the mean validation time of one validated candidate)."""
+    timed = [m for m in metas if "synth_seconds" in m]
+    kept = sum(m["kept"] for m in timed)
+    if not kept:
+        return {}
+    total = sum(m["seconds"] for m in timed)
+    optimise = sum(m["synth_seconds"] for m in timed)
+    validated = sum(m["validated"] for m in timed)
+    rest = total - optimise
+    return {
+        "timed_objects": len(timed),
+        "optimise_s_per_kept": optimise / kept,
+        "validate_s_per_kept": rest / kept,
+        "validate_s_per_candidate": rest / max(validated, 1),
+        "ceiling_free_optimisation_per_min": 60.0 * kept / max(rest, 1e-9),
+        "ceiling_perfect_filter_per_min": 60.0 * validated / max(rest, 1e-9),
     }
 
 
@@ -101,6 +126,14 @@ def main() -> None:
     else:
         rows = [fresh(args.hand, args.objects, w) for w in args.workers]
     report(machine_info(hand=args.hand, load_average=os.getloadavg()), "synth", rows, COLS, args.json)
+    c = rows[0]
+    if not args.json and "ceiling_free_optimisation_per_min" in c:
+        print(
+            f"per kept grasp ({c['timed_objects']} timed objects): {c['optimise_s_per_kept']:.1f} s optimising, "
+            f"{c['validate_s_per_kept']:.1f} s settling + lift tests ({c['validate_s_per_candidate']:.2f} s per validated "
+            f"candidate); ceilings per worker: {c['ceiling_free_optimisation_per_min']:.1f} grasps/min with the "
+            f"optimisation free, {c['ceiling_perfect_filter_per_min']:.1f} with a perfect filter in front of validation"
+        )
 
 
 if __name__ == "__main__":
