@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -53,10 +53,25 @@ def main() -> None:
             "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
             "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
         })  # fmt: skip
-    with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
-        results = list(pool.map(_one, jobs))
     from crossgrasp.training.evaluate import json_safe
 
+    def write(done: dict) -> None:  # after every hand, atomically: a long run stopped halfway keeps its finished hands
+        if args.out is None:
+            return
+        ordered = [done[h] for h in args.hands if h in done]
+        data = {"args": vars(args) | {"policy": str(args.policy), "out": str(args.out)}, "results": ordered}
+        tmp = args.out.with_name(f".{args.out.name}.tmp")
+        tmp.write_text(json.dumps(json_safe(data), indent=1))
+        tmp.replace(args.out)
+
+    done: dict = {}
+    with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
+        for future in as_completed([pool.submit(_one, job) for job in jobs]):
+            r = future.result()
+            done[r["hand"]] = r
+            print(f"{r['hand']}: success {100 * r['success_rate']:.1f} % of {r['episodes']}", flush=True)
+            write(done)
+    results = [done[h] for h in args.hands]
     print(f"policy {args.policy}: {results[0]['policy_counters']}")
     print(f"YCB: first {args.objects} objects x poses {args.poses} = {results[0]['episodes']} episodes per hand")
     print("| hand | adapter | success | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |")
@@ -70,9 +85,6 @@ def main() -> None:
             f"| {r['hand']} | {adapter} | {100 * r['success_rate']:.1f} % | {q} | {100 * r['stop_rate']:.0f} % | "
             f"{r['mean_steps']:.0f} | {sr} % | {q1} |"
         )
-    if args.out is not None:
-        args.out.write_text(json.dumps(json_safe({"args": vars(args) | {"policy": str(args.policy),
-                                                  "out": str(args.out)}, "results": results}), indent=1))  # fmt: skip
 
 
 if __name__ == "__main__":
