@@ -53,6 +53,7 @@ def main() -> None:
             "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
             "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
         })  # fmt: skip
+    from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.training.evaluate import json_safe
 
     def write(done: dict) -> None:  # after every hand, atomically: a long run stopped halfway keeps its finished hands
@@ -60,9 +61,7 @@ def main() -> None:
             return
         ordered = [done[h] for h in args.hands if h in done]
         data = {"args": vars(args) | {"policy": str(args.policy), "out": str(args.out)}, "results": ordered}
-        tmp = args.out.with_name(f".{args.out.name}.tmp")
-        tmp.write_text(json.dumps(json_safe(data), indent=1))
-        tmp.replace(args.out)
+        atomic_write_bytes(args.out, json.dumps(json_safe(data), indent=1).encode())
 
     done: dict = {}
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:

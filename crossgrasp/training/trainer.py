@@ -43,6 +43,7 @@ from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save,
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
+from crossgrasp.models.factory import action_bounds
 from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
@@ -121,7 +122,7 @@ class Trainer:
         self.keys = stored_keys(config)
         self.bc_optim: torch.optim.Optimizer | None = None  # behaviour cloning's own Adam (pretrain_bc)
         self._demo_stops = None  # (demo buffer size, indices of its transitions that stop)
-        self._action_scale = None
+        self._action_scale = action_bounds(self.spec, config.model)  # cloning's errors in [-1, 1] units
 
     # -- construction ----------------------------------------------------------------------------------------------
     def _objects(self):
@@ -294,10 +295,6 @@ class Trainer:
         and those that go on weigh half each."""
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-        if self._action_scale is None:
-            from crossgrasp.models.factory import action_bounds
-
-            self._action_scale = action_bounds(self.spec, self.cfg.model)  # every coordinate in [-1, 1] units
         target = batch.get("action")
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
@@ -308,6 +305,11 @@ class Trainer:
         else:
             stop_term = stop_err.mean()
         return err[..., :-1].mean() + self.cfg.sac.bc_stop_weight * stop_term
+
+    def _ensure_bc_optim(self) -> torch.optim.Optimizer:
+        if self.bc_optim is None:
+            self.bc_optim = torch.optim.Adam(self.actor.parameters(), lr=self.cfg.sac.lr_actor)
+        return self.bc_optim
 
     def pretrain_bc(self) -> dict[str, float]:
         """`sac.bc_updates` steps of the actor toward the demo buffer's actions (`_bc_loss` on `_bc_batch`es), with
@@ -324,8 +326,7 @@ class Trainer:
         todo = sac.bc_updates - self.counters["bc_updates"]
         if todo <= 0 or not len(self.replay.demo):
             return {}
-        if self.bc_optim is None:
-            self.bc_optim = torch.optim.Adam(self.actor.parameters(), lr=sac.lr_actor)
+        self._ensure_bc_optim()
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -539,8 +540,7 @@ class Trainer:
             for k, o in self.optim.items():
                 o.load_state_dict(state["optim"][k])
             if state.get("bc_optim") is not None:
-                self.bc_optim = torch.optim.Adam(self.actor.parameters(), lr=self.cfg.sac.lr_actor)
-                self.bc_optim.load_state_dict(state["bc_optim"])
+                self._ensure_bc_optim().load_state_dict(state["bc_optim"])
         except (RuntimeError, KeyError, ValueError) as exc:
             raise CheckpointError(f"{path}: does not fit this run's networks: {exc}") from exc
         self.replay.load(self.out / state.get("replay_dir", "replay"))
