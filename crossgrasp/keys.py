@@ -45,3 +45,6 @@ IBS_NEAR_CONTACT = "ibs_near_contact"  # (K+1,) int64 IBS near-contact counts pe
 IBS_INNER_CONTACT = "ibs_inner_contact"  # (K+1,) int64 the same on the inner side
 IBS_COLLISION = "ibs_collision"  # (K+1,) bool per component
 CONTACT_MAP = "contact_map"  # (n, F) object or gripper contact map, the IBS feature layout
+
+# written by the critic (crossgrasp.models.make_critic(reach_head=True))
+REACH_VALUE = "reach_value"  # (1,) the one-step reaching part of Q(s, a), beside "state_action_value"

@@ -376,3 +376,84 @@ def test_sac_update_on_a_grasp_env_batch():
     batch = rb.sample()
     assert batch[keys.IBS].shape == (4, 256, 12)
     _one_update(loss, updater, batch)
+
+
+# -- ImmediateReachSACLoss: the reaching reward stays out of the TD target ------------------------------------------
+def _reach_loss(hand: str = "allegro"):
+    from crossgrasp.training.loss import ImmediateReachSACLoss
+
+    actor, critic = make_actor(hand, SMALL), make_critic(hand, SMALL, reach_head=True)
+    return ImmediateReachSACLoss(
+        actor, critic, gamma=0.99, step_penalty=-3.0, num_qvalue_nets=2, target_entropy=target_entropy(hand, SMALL),
+        deactivate_vmap=True,
+    )  # fmt: skip
+
+
+def _target(loss, batch: TensorDict) -> torch.Tensor:
+    torch.manual_seed(11)  # the same next actions a' for every call
+    return loss._compute_target_v2(batch.clone())
+
+
+def test_the_split_critic_writes_q_as_grasp_plus_reach(toy_batch):
+    _, rb = toy_batch
+    critic = make_critic("allegro", SMALL, reach_head=True)
+    batch = rb.sample()
+    out = critic(batch.clone())
+    raw = critic.module.net(batch[keys.S_KEY], batch[keys.IBS], batch["action"])
+    assert out[keys.REACH_VALUE].shape == out["state_action_value"].shape == (8, 1)
+    torch.testing.assert_close(out["state_action_value"], raw.sum(-1, keepdim=True))
+    torch.testing.assert_close(out[keys.REACH_VALUE], raw[:, 1:2])
+
+
+def test_the_target_ignores_the_next_steps_reaching_value_but_not_its_grasp_value(toy_batch):
+    """Moving the target critics' reaching output leaves the TD target as it is; moving their grasp output does
+    not (a bootstrapped reaching reward would move it either way)."""
+    _, rb = toy_batch
+    torch.manual_seed(3)
+    loss = _reach_loss()
+    batch = rb.sample()
+    batch["next", "terminated"] = torch.zeros_like(batch["next", "terminated"])
+    base = _target(loss, batch)
+    bias = loss.target_qvalue_network_params["module", "net", "head", "2", "bias"]
+    with torch.no_grad():
+        bias[:, 1] += 100.0  # Q_reach(s', a') + 100 for both target critics
+    torch.testing.assert_close(_target(loss, batch), base)
+    with torch.no_grad():
+        bias[:, 0] += 100.0  # Q_grasp(s', a') + 100: the target moves by gamma x 100
+    torch.testing.assert_close(_target(loss, batch), base + 99.0)
+    batch["next", "terminated"] = torch.ones_like(batch["next", "terminated"])
+    torch.testing.assert_close(_target(loss, batch), batch["next", "reward"].squeeze(-1))
+
+
+def test_the_reaching_head_learns_the_step_reward_less_the_penalty_on_steps_that_go_on(toy_batch):
+    _, rb = toy_batch
+    torch.manual_seed(3)
+    loss = _reach_loss()
+    batch = rb.sample()
+    done = torch.zeros_like(batch["next", "terminated"])
+    done[:4] = True
+    batch["next", "terminated"] = done
+    batch["next", "reward"] = torch.full_like(batch["next", "reward"], -3.0)
+    loss(batch.clone())
+    first = float(loss.last_reach_loss)
+    batch["next", "reward"][:4] = 1e4  # a stop's 1000 Q1 + 150 success: not a reaching reward, not learnt
+    loss(batch.clone())
+    assert float(loss.last_reach_loss) == pytest.approx(first)
+    batch["next", "reward"][4:] = 50.0  # going on, touching: the reaching head's target is 53
+    out = loss(batch.clone())
+    assert float(loss.last_reach_loss) > first + 10
+    assert torch.isfinite(out["loss_qvalue"]) and float(out["loss_qvalue"].detach()) >= float(loss.last_reach_loss)
+
+
+def test_immediate_reach_loss_refuses_a_critic_without_a_reaching_head():
+    from crossgrasp.training.loss import ImmediateReachSACLoss
+
+    with pytest.raises(ValueError, match="reach_head=True"):
+        ImmediateReachSACLoss(make_actor("allegro", SMALL), make_critic("allegro", SMALL), gamma=0.99, step_penalty=-3)
+
+
+def test_an_update_with_the_immediate_reach_loss_moves_every_network(toy_batch):
+    _, rb = toy_batch
+    torch.manual_seed(5)
+    loss = _reach_loss()
+    _one_update(loss, SoftUpdate(loss, tau=0.005), rb.sample())

@@ -29,7 +29,7 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
     trainer = Trainer(_cfg(tmp_path))
     result = trainer.run()
     assert result["frames"] == 48 and result["updates"] == 24
-    for k in ("loss_actor", "loss_qvalue", "loss_alpha"):
+    for k in ("loss_actor", "loss_qvalue", "loss_alpha", "loss_reach"):  # the reaching head's loss (not bootstrapped)
         assert torch.isfinite(torch.tensor(result[k])), k
     assert len(trainer.replay.env) == 48 and len(trainer.replay.demo) > 0
     assert (tmp_path / "checkpoint.pt").exists() and [p.name for p in tmp_path.glob("replay-*/sizes.txt")] == [
@@ -72,6 +72,15 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
         Trainer(_cfg(tmp_path / "third", *reuse, "observation.ibs_points=32")).run()
     with pytest.raises(ValueError, match="more than this buffer"):
         Trainer(_cfg(tmp_path / "fourth", *reuse, "replay.demo_capacity=4")).run()
+    # sac.init_policy starts the actor from a policy file (a clone made before); another model's file is refused
+    policy = tmp_path / "policy.pt"
+    started = Trainer(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))
+    saved_actor = torch.load(policy, weights_only=False)["actor"]
+    for name, value in started.actor.state_dict().items():
+        assert torch.equal(value, saved_actor[name]), name
+    assert not torch.equal(Trainer(_cfg(tmp_path / "sixth", *reuse)).actor.state_dict()[name], saved_actor[name])
+    with pytest.raises(CheckpointError, match="was trained with model"):
+        Trainer(_cfg(tmp_path / "seventh", *reuse, f"sac.init_policy={policy}", "model.d_model=16"))
 
 
 def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
@@ -103,6 +112,8 @@ def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
     other_hand = Trainer(_cfg(tmp_path, *QUICK[:-2], f"adapter.init={ADAPTERS / 'rutgers.pt'}", "hand=rutgers"))
     with pytest.raises(CheckpointError, match="hand 'allegro'"):
         other_hand.run(resume=True)
+    with pytest.raises(CheckpointError, match=r"sac\.bootstrap_reach=False .*resume with sac\.bootstrap_reach=false"):
+        Trainer(_cfg(tmp_path, *QUICK, "sac.bootstrap_reach=true")).run(resume=True)
     (tmp_path / "checkpoint.pt").write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="unreadable"):
         Trainer(_cfg(tmp_path, *QUICK)).run(resume=True)

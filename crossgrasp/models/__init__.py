@@ -20,6 +20,7 @@ from crossgrasp.models.critic import CrossHandCritic
 from crossgrasp.models.factory import (
     VARIANTS,
     ModelConfig,
+    ReachSplitCritic,
     joint_bounds,
     make_actor,
     make_critic,
@@ -41,6 +42,7 @@ __all__ = [
     "IBSEncoder",
     "ModelConfig",
     "PointMLP",
+    "ReachSplitCritic",
     "SingleCritic",
     "SinglePolicy",
     "TokenEmbedder",

@@ -53,6 +53,7 @@ class CrossHandCritic(nn.Module):
         config: sizes (`ModelConfig`), the same fields as the policy's.
 
     Inputs: s_key (..., 6(K+1)), ibs (..., n, F), action (..., 6K + 7) in the policy's order and units.
+    `outputs` > 1 gives that many values (..., outputs) from the last layer (the split critic of `make_critic`).
 
     Example:
         >>> from crossgrasp.models.factory import ModelConfig
@@ -61,14 +62,15 @@ class CrossHandCritic(nn.Module):
         torch.Size([1])
     """
 
-    def __init__(self, config: ModelConfig | None = None) -> None:
+    def __init__(self, config: ModelConfig | None = None, outputs: int = 1) -> None:
         super().__init__()
         cfg = self.config = _default_config(config)
         d, h = cfg.d_model, cfg.head_hidden
+        self.outputs = outputs
         self.embed = TokenEmbedder(cfg, finger_extra=6, action_dim=7)
         self.encoder = TransformerEncoder(d, num_layers=cfg.num_layers, num_heads=cfg.num_heads, ff_dim=cfg.ff_dim)
         self.token_mlp = nn.Sequential(nn.Linear(d, h), nn.ReLU())
-        self.head = mlp(2 * h, (h,), 1)
+        self.head = mlp(2 * h, (h,), outputs)
 
     def forward(self, s_key: torch.Tensor, ibs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         K = infer_num_fingers(s_key, self.config.max_fingers)
@@ -79,4 +81,4 @@ class CrossHandCritic(nn.Module):
         tokens, _ = self.embed(s_key, ibs, finger_extra=a[:, : 6 * K].reshape(B, K, 6), action=a[:, 6 * K :])
         h = self.token_mlp(self.encoder(tokens))
         q = self.head(torch.cat([h.amax(dim=1), h.mean(dim=1)], dim=-1))
-        return q.reshape(*batch, 1)
+        return q.reshape(*batch, self.outputs)

@@ -42,6 +42,7 @@ from crossgrasp.hands import HandSpec, load_hand
 __all__ = [
     "VARIANTS",
     "ModelConfig",
+    "ReachSplitCritic",
     "action_bounds",
     "joint_bounds",
     "make_actor",
@@ -163,7 +164,7 @@ def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None) -> f
     return float(-len(high) + torch.log(high).sum())
 
 
-def _network(role: str, hand: str | HandSpec, config: ModelConfig | None) -> nn.Module:
+def _network(role: str, hand: str | HandSpec, config: ModelConfig | None, outputs: int = 1) -> nn.Module:
     """The bare network of `role` ("policy" or "critic") for `config.variant`: one table for both factories."""
     from crossgrasp.models.critic import CrossHandCritic
     from crossgrasp.models.policy import CrossHandPolicy
@@ -177,7 +178,8 @@ def _network(role: str, hand: str | HandSpec, config: ModelConfig | None) -> nn.
         "single": (SinglePolicy, SingleCritic),
     }
     cls = classes[cfg.variant][0 if role == "policy" else 1]
-    return cls(spec.dof, cfg) if cfg.variant == "single" else cls(cfg)
+    extra = {} if role == "policy" else {"outputs": outputs}
+    return cls(spec.dof, cfg, **extra) if cfg.variant == "single" else cls(cfg, **extra)
 
 
 def make_policy_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
@@ -185,9 +187,26 @@ def make_policy_network(hand: str | HandSpec, config: ModelConfig | None = None)
     return _network("policy", hand, config)
 
 
-def make_critic_network(hand: str | HandSpec, config: ModelConfig | None = None) -> nn.Module:
-    """The bare critic network of `config.variant`: (..., action) -> (B, 1)."""
-    return _network("critic", hand, config)
+def make_critic_network(hand: str | HandSpec, config: ModelConfig | None = None, outputs: int = 1) -> nn.Module:
+    """The bare critic network of `config.variant`: (..., action) -> (B, outputs)."""
+    return _network("critic", hand, config, outputs)
+
+
+class ReachSplitCritic(nn.Module):
+    """A critic network with two outputs read as Q = Q_grasp + Q_reach: returns (Q, Q_reach), each (B, 1).
+
+    Q_reach is the reaching reward of this one step (trained without bootstrapping: the predecessor's code keeps its
+    reaching heads out of the TD target, `crossgrasp.training.loss.ImmediateReachSACLoss`), Q_grasp the discounted
+    return of everything else.
+    """
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        q = self.net(*inputs)
+        return q.sum(-1, keepdim=True), q[..., 1:2]
 
 
 def _check_fingers(spec: HandSpec, cfg: ModelConfig) -> None:
@@ -238,10 +257,12 @@ def make_actor(
 
 
 def make_critic(
-    hand: str | HandSpec, config: ModelConfig | None = None, *, device: torch.device | str | None = None
-) -> ValueOperator:
+    hand: str | HandSpec, config: ModelConfig | None = None, *, device: torch.device | str | None = None,
+    reach_head: bool = False,
+) -> ValueOperator:  # fmt: skip
     """Q(s, a) of one hand as a `ValueOperator` writing `state_action_value` (B, 1); pass it to `SACLoss` with
-    `num_qvalue_nets=2` for the twin critics.
+    `num_qvalue_nets=2` for the twin critics. `reach_head`: the network has two outputs and the operator also writes
+    `reach_value` (B, 1), the one-step reaching part of Q (`ReachSplitCritic`; trained by `ImmediateReachSACLoss`).
 
     Example:
         >>> critic = make_critic("allegro", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
@@ -249,4 +270,8 @@ def make_critic(
         ['s_key', 'ibs', 'action']
     """
     cfg, spec = config or ModelConfig(), _spec(hand)
-    return ValueOperator(make_critic_network(spec, cfg).to(device), in_keys=[*_obs_keys(cfg), "action"])
+    in_keys = [*_obs_keys(cfg), "action"]
+    if not reach_head:
+        return ValueOperator(make_critic_network(spec, cfg).to(device), in_keys=in_keys)
+    net = ReachSplitCritic(make_critic_network(spec, cfg, outputs=2)).to(device)
+    return ValueOperator(net, in_keys=in_keys, out_keys=["state_action_value", keys.REACH_VALUE])

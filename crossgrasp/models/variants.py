@@ -85,11 +85,12 @@ class ConcatCritic(nn.Module):
         torch.Size([3, 1])
     """
 
-    def __init__(self, config: ModelConfig | None = None) -> None:
+    def __init__(self, config: ModelConfig | None = None, outputs: int = 1) -> None:
         super().__init__()
         cfg = self.config = _default_config(config)
+        self.outputs = outputs
         self.embed = TokenEmbedder(cfg, finger_extra=6, action_dim=7)
-        self.net = mlp((2 * cfg.max_fingers + 3) * cfg.d_model, cfg.concat_hidden, 1)
+        self.net = mlp((2 * cfg.max_fingers + 3) * cfg.d_model, cfg.concat_hidden, outputs)
 
     def forward(self, s_key: torch.Tensor, ibs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         K = infer_num_fingers(s_key, self.config.max_fingers)
@@ -98,7 +99,7 @@ class ConcatCritic(nn.Module):
         a = normalise_action(action.reshape(-1, action.shape[-1]), K, self.config)
         B = s_key.shape[0]
         tokens, _ = self.embed(s_key, ibs, finger_extra=a[:, : 6 * K].reshape(B, K, 6), action=a[:, 6 * K :])
-        return self.net(_padded(tokens, K, self.config.max_fingers)).reshape(*batch, 1)
+        return self.net(_padded(tokens, K, self.config.max_fingers)).reshape(*batch, self.outputs)
 
 
 class _SingleEncoder(nn.Module):
@@ -160,13 +161,14 @@ class SingleCritic(nn.Module):
         torch.Size([2, 1])
     """
 
-    def __init__(self, dof: int, config: ModelConfig | None = None) -> None:
+    def __init__(self, dof: int, config: ModelConfig | None = None, outputs: int = 1) -> None:
         super().__init__()
         cfg = self.config = _default_config(config)
+        self.outputs = outputs
         self.encoder = _SingleEncoder(dof, cfg)
         high = [cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * dof + [1.0]
         self.register_buffer("inv_high", 1.0 / torch.tensor(high), persistent=False)
-        self.net = mlp(self.encoder.out_dim + dof + 7, cfg.single_hidden, 1)
+        self.net = mlp(self.encoder.out_dim + dof + 7, cfg.single_hidden, outputs)
 
     def forward(self, qpos: torch.Tensor, s_key: torch.Tensor, ibs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         C = self.encoder.dof
@@ -174,4 +176,4 @@ class SingleCritic(nn.Module):
         batch, s_key, ibs = flatten_batch(s_key, ibs)
         x = self.encoder(qpos.reshape(-1, C), s_key, ibs)
         a = action.reshape(-1, C + 7) * self.inv_high
-        return self.net(torch.cat([x, a], dim=-1)).reshape(*batch, 1)
+        return self.net(torch.cat([x, a], dim=-1)).reshape(*batch, self.outputs)

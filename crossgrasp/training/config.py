@@ -63,6 +63,9 @@ class SACSettings:
     bc_stop_weight: float = 1.0  # the stop's squared error counts this much beside the mean over the motion coordinates
     bc_stop_share: float = 0.125  # this share of each cloning batch is drawn from the demo transitions that stop
     bc_weight: float = 0.0  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
+    bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
+    # (crossgrasp.training.loss); True: plain SACLoss on the summed reward (runs before 2026-12-14 trained so)
+    init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
 
     def __post_init__(self) -> None:
         if self.bc_weight < 0 or self.bc_stop_weight < 0 or self.bc_updates < 0:

@@ -1,8 +1,9 @@
 """SAC training of the cross-hand policy from a recipe: collector, demo-seeded replay, checkpoints and resume.
 
 `Trainer(config).run()` builds GraspEnv behind the full transform chain (policy-side action through the adapter), the
-transformer actor and twin critics (`crossgrasp.models`), TorchRL's `SACLoss` with `SoftUpdate` and automatic entropy,
-and a `DemoSeededReplay` whose demo buffer is filled from the grasp store before the first frame. It then alternates a
+transformer actor and twin critics (`crossgrasp.models`), TorchRL's `SACLoss` with `SoftUpdate` and automatic entropy
+(by default its subclass `ImmediateReachSACLoss`, which keeps the reaching reward out of the TD target as the
+predecessor's code does; `sac.bootstrap_reach: true` for the plain loss on the summed reward), and a `DemoSeededReplay` whose demo buffer is filled from the grasp store before the first frame. It then alternates a
 collector batch with `updates_per_frame` updates per collected frame, logs through TorchRL's `CSVLogger`, and writes a
 checkpoint atomically every `every_seconds`, at the end, and when asked to stop (SIGTERM, or a file `STOP` in the run
 folder: the batch in hand is finished first): the loss module's state (actor, critics, target critics,
@@ -10,7 +11,8 @@ log alpha), the optimisers, the counters, the RNG states and the replay buffers.
 the counters and every stored transition come back; the episode that was running when the checkpoint was written is
 started anew.
 
-With `sac.bc_updates` > 0 the actor is first cloned on the demo buffer (`Trainer.pretrain_bc`; not in the paper).
+With `sac.bc_updates` > 0 the actor is first cloned on the demo buffer (`Trainer.pretrain_bc`; not in the paper);
+`sac.init_policy` starts it from a policy file instead (e.g. a clone already made).
 Beside SAC, the learned adapter is trained with its own optimiser (`crossgrasp.training.adapter`), `adapter.
 updates_per_frame` updates per frame; every `eval.every_frames` frames the deterministic policy is evaluated on
 held-out objects (`crossgrasp.training.evaluate`: success rate, mean Q1 of the successes), logged, and kept in
@@ -49,7 +51,7 @@ from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
 from crossgrasp.training.env import make_grasp_env, make_train_env
 from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
-from crossgrasp.training.policy import save_policy
+from crossgrasp.training.policy import model_config, read_policy, save_policy
 
 __all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]  # the env factories: training.env
 
@@ -75,6 +77,9 @@ class Trainer:
     def __init__(self, config: TrainConfig, *, progress: bool = False) -> None:
         from torchrl.objectives import SACLoss, SoftUpdate
 
+        from crossgrasp.envs.grasp_env import EnvConfig
+        from crossgrasp.training.loss import ImmediateReachSACLoss
+
         self.cfg, self.progress = config, progress
         self.code = code_version()  # the code this process runs (HEAD may move on while it trains)
         torch.manual_seed(config.seed)
@@ -94,14 +99,23 @@ class Trainer:
         self.env = self._make_env()
         self.eval_env = None
         self.actor = make_actor(self.spec, config.model)
-        self.critic = make_critic(self.spec, config.model)
+        self.critic = make_critic(self.spec, config.model, reach_head=not config.sac.bootstrap_reach)
         with torch.no_grad():  # materialise lazy shapes on one observation
             self.actor(self.env.reset())
-        self.loss = SACLoss(
-            self.actor, self.critic, num_qvalue_nets=2, target_entropy=target_entropy(self.spec, config.model),
-            deactivate_vmap=True,
-        )  # fmt: skip
-        self.loss.make_value_estimator(gamma=config.sac.gamma)
+        if config.sac.init_policy:
+            self._init_actor(config.sac.init_policy)
+        sac_kw = {
+            "num_qvalue_nets": 2,
+            "target_entropy": target_entropy(self.spec, config.model),
+            "deactivate_vmap": True,
+        }
+        if config.sac.bootstrap_reach:
+            self.loss = SACLoss(self.actor, self.critic, **sac_kw)
+            self.loss.make_value_estimator(gamma=config.sac.gamma)
+        else:
+            self.loss = ImmediateReachSACLoss(
+                self.actor, self.critic, gamma=config.sac.gamma, step_penalty=EnvConfig().step_penalty, **sac_kw
+            )
         self.updater = SoftUpdate(self.loss, tau=config.sac.tau)
         sac = config.sac
         self.optim = {
@@ -125,6 +139,19 @@ class Trainer:
         self._action_scale = action_bounds(self.spec, config.model)  # cloning's errors in [-1, 1] units
 
     # -- construction ----------------------------------------------------------------------------------------------
+    def _init_actor(self, path: str) -> None:
+        """The actor's weights from a policy file (`sac.init_policy`), checked against this run's model."""
+        payload = read_policy(path)
+        if model_config(payload) != self.cfg.model:
+            raise CheckpointError(
+                f"sac.init_policy: {path} was trained with model {payload['model']}, this recipe has "
+                f"{dataclasses.asdict(self.cfg.model)}"
+            )
+        try:
+            self.actor.load_state_dict(payload["actor"])
+        except (RuntimeError, KeyError) as exc:
+            raise CheckpointError(f"sac.init_policy: {path} does not fit this run's actor: {exc}") from exc
+
     def _objects(self):
         from crossgrasp.demos.store import GraspStore
         from crossgrasp.objects import load_object_set
@@ -264,6 +291,8 @@ class Trainer:
         self.updater.step()
         self.counters["updates"] += 1
         figures = {k: float(out[k].detach()) for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
+        if not self.cfg.sac.bootstrap_reach:
+            figures["loss_reach"] = float(self.loss.last_reach_loss)
         if bc is not None:
             figures["loss_bc"] = float(bc.detach())
         if self.cotrain is not None and self.cfg.adapter.trained:
@@ -535,6 +564,13 @@ class Trainer:
         mine, theirs = self.cfg.as_dict(), state["config"]
         if mine["model"] != theirs["model"]:
             raise CheckpointError(f"{path}: written with model {theirs['model']}, this recipe has {mine['model']}")
+        reach = theirs["sac"].get("bootstrap_reach", True)  # checkpoints before the setting bootstrapped it
+        if reach != mine["sac"]["bootstrap_reach"]:
+            raise CheckpointError(
+                f"{path}: written with sac.bootstrap_reach={reach} (its critic has "
+                f"{'one output' if reach else 'a reaching head'}), this recipe has "
+                f"{mine['sac']['bootstrap_reach']}: resume with sac.bootstrap_reach={str(reach).lower()}"
+            )
         try:
             self.loss.load_state_dict(state["loss"])
             for k, o in self.optim.items():

@@ -32,6 +32,9 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
   bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
                            # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
+  bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
+                           # runs v1-v3 bootstrapped it, and SAC traded the clone's stops for touching on (v3: 79 -> 21 %)
+  # init_policy: checkpoints/policy/shadow_cpu/policy.pt   # start from a clone already made (then bc_updates: 0)
 replay:
   env_capacity: 60000
   demo_capacity: 40000
