@@ -10,7 +10,7 @@ import torch
 
 from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
 from crossgrasp.training import Trainer, load_train_config
-from crossgrasp.training.policy import load_policy
+from crossgrasp.training.policy import load_policy, read_policy
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "recipes" / "train" / "smoke.yaml"
@@ -205,6 +205,9 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     trainer.run()
     history = json.loads((tmp_path / "eval.json").read_text())["history"]
     assert [h["frames"] for h in history] == [16, 32]
+    # each evaluation keeps the policy it measured
+    assert [h["policy"] for h in history] == [f"policies/policy-{n:010d}.pt" for n in (16, 32)]
+    assert read_policy(tmp_path / history[0]["policy"])["meta"]["last_eval"]["frames"] == 16
     from crossgrasp.viz.curves import plot_learning_curve, read_scalar
 
     assert Image.open(plot_learning_curve(tmp_path, tmp_path / "curve.png")).format == "PNG"

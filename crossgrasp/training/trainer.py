@@ -16,7 +16,7 @@ With `sac.bc_updates` > 0 the actor is first cloned on the demo buffer (`Trainer
 Beside SAC, the learned adapter is trained with its own optimiser (`crossgrasp.training.adapter`), `adapter.
 updates_per_frame` updates per frame; every `eval.every_frames` frames the deterministic policy is evaluated on
 held-out objects (`crossgrasp.training.evaluate`: success rate, mean Q1 of the successes), logged, and kept in
-`eval.json`. Scalars go to TorchRL's `CSVLogger` and, when `log.wandb`, its `WandbLogger` (offline by default). Each
+`eval.json`, beside the policy it measured (`policies/policy-<frames>.pt`). Scalars go to TorchRL's `CSVLogger` and, when `log.wandb`, its `WandbLogger` (offline by default). Each
 checkpoint also writes `policy.pt` (the actor alone, `crossgrasp.training.policy`) and `adapter.pt` (a standard adapter
 checkpoint) for evaluation, transfer and the demo.
 
@@ -403,6 +403,10 @@ class Trainer:
             "train_seconds": self.counters["train_seconds"], "eval_seconds": time.perf_counter() - t0,
             **{k: v for k, v in result.items() if k != "records"},
         }  # fmt: skip
+        snapshot = self.out / "policies" / f"policy-{self.counters['frames']:010d}.pt"
+        snapshot.parent.mkdir(parents=True, exist_ok=True)
+        self._save_policy(snapshot, last_eval=entry)  # the policy this entry measured, to evaluate further or ship
+        entry["policy"] = str(snapshot.relative_to(self.out))
         self.evals.append(entry)
         _atomic_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
         return entry
@@ -542,18 +546,23 @@ class Trainer:
         for old in [*self.out.glob("replay-*"), self.out / "replay"]:
             if old.name != tag and old.is_dir():
                 shutil.rmtree(old, ignore_errors=True)
+        meta = self._save_policy(self.out / "policy.pt", last_eval=self.evals[-1] if self.evals else None)
+        if self.cotrain is not None:
+            save_adapter(self.out / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
+
+    def _save_policy(self, path: Path, last_eval: dict | None) -> dict:
+        """The actor as a policy file (`crossgrasp.training.policy`) with the run's counters, recipe and code."""
         meta = {
             "hand": self.spec.name,
             "counters": dict(self.counters),
             "recipe": self.cfg.as_dict(),
             "code": self.code,
         }
-        if self.evals:
-            meta["last_eval"] = self.evals[-1]
+        if last_eval is not None:
+            meta["last_eval"] = last_eval
         obs = dataclasses.asdict(self.cfg.observation)
-        save_policy(self.out / "policy.pt", self.actor, self.cfg.model, observation=obs, meta=meta)
-        if self.cotrain is not None:
-            save_adapter(self.out / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
+        save_policy(path, self.actor, self.cfg.model, observation=obs, meta=meta)
+        return meta
 
     def load(self) -> None:
         """Restore from `out/checkpoint.pt` (refused with a message when it is not this run's or is broken)."""
