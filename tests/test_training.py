@@ -72,6 +72,16 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
         Trainer(_cfg(tmp_path / "third", *reuse, "observation.ibs_points=32")).run()
     with pytest.raises(ValueError, match="more than this buffer"):
         Trainer(_cfg(tmp_path / "fourth", *reuse, "replay.demo_capacity=4")).run()
+    # sac.bc_scale_weight: the cloning also fits the policy's spread to its error (the untrained one is ~1)
+    spread = Trainer(_cfg(tmp_path / "spread", *reuse, "sac.bc_updates=60", "sac.bc_scale_weight=1.0"))
+    spread.seed_demos()
+    probe = spread._bc_batch().exclude("action")
+    with torch.no_grad():
+        before = float(spread.actor(probe.clone())["scale"].mean())
+    spread.pretrain_bc()
+    with torch.no_grad():
+        after = float(spread.actor(probe.clone())["scale"].mean())
+    assert after < 0.7 * before, (before, after)
     # sac.init_policy starts the actor from a policy file (a clone made before); another model's file is refused
     policy = tmp_path / "policy.pt"
     started = Trainer(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))

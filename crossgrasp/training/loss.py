@@ -27,6 +27,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
+from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from crossgrasp import keys
@@ -65,9 +66,7 @@ class ImmediateReachSACLoss(SACLoss):
                 set_exploration_type(ExplorationType.RANDOM),
                 self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
             ):
-                dist = self.actor_network.get_dist(nxt)
-                action = dist.rsample()
-                log_prob = dist.log_prob(action)
+                action, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(nxt))  # as SACLoss scores
             nxt.set(self.tensor_keys.action, action)
             q = self._vmap_qnetworkN0(
                 nxt.select(*self.qvalue_network.in_keys, strict=False), self.target_qvalue_network_params

@@ -108,6 +108,7 @@ class Trainer:
             "num_qvalue_nets": 2,
             "target_entropy": target_entropy(self.spec, config.model),
             "deactivate_vmap": True,
+            "alpha_init": config.sac.alpha_init,
         }
         if config.sac.bootstrap_reach:
             self.loss = SACLoss(self.actor, self.critic, **sac_kw)
@@ -318,22 +319,37 @@ class Trainer:
         extra = self.replay.demo.storage[stops[torch.randint(len(stops), (n_stop,))]]
         return torch.cat([batch.select(*extra.keys(True, True)), extra])
 
-    def _bc_loss(self, batch: TensorDictBase) -> torch.Tensor:
+    def _bc_loss(self, batch: TensorDictBase, *, spread: bool = False) -> torch.Tensor:
         """The actor's deterministic action against the batch's actions: squared error in units of the action bounds,
         the mean over the motion coordinates plus `bc_stop_weight` x the stop's, in which the transitions that stop
-        and those that go on weigh half each."""
+        and those that go on weigh half each.
+
+        `spread` (pre-SAC cloning with `sac.bc_scale_weight` > 0) adds `bc_scale_weight` x the negative
+        log-likelihood of the demo actions under the policy's TanhNormal with its location held fixed: the spread
+        (`scale`) is fitted to the clone's own error, per state and coordinate. Without it the clone keeps the
+        untrained spread (pre-tanh scale ~1, nearly uniform over the action box), and SAC's exploratory episodes
+        hardly reach the object (measured on the run-v3 clone: 0 of 4 training episodes stopped with sampled
+        actions, 3 of 4 with the deterministic ones)."""
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
         target = batch.get("action")
         with set_exploration_type(ExplorationType.DETERMINISTIC):
-            action = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob")).get("action")
+            out = self.actor(batch.exclude("action", "loc", "scale", "sample_log_prob"))
+        action = out.get("action")
         err = ((action - target) / self._action_scale) ** 2
         positive, stop_err = target[..., -1] > 0, err[..., -1]
         if bool(positive.any()) and not bool(positive.all()):  # the stop: each class (stop / go on) weighs half
             stop_term = 0.5 * (stop_err[positive].mean() + stop_err[~positive].mean())
         else:
             stop_term = stop_err.mean()
-        return err[..., :-1].mean() + self.cfg.sac.bc_stop_weight * stop_term
+        loss = err[..., :-1].mean() + self.cfg.sac.bc_stop_weight * stop_term
+        if spread and self.cfg.sac.bc_scale_weight > 0:
+            # the demo action's pre-tanh value (bounds symmetric: a = high tanh(x)), off the saturated ends
+            x = torch.atanh((target / self._action_scale).clamp(-0.999, 0.999))
+            scale = out.get("scale")
+            nll = scale.log() + (x - out.get("loc").detach()) ** 2 / (2 * scale**2)
+            loss = loss + self.cfg.sac.bc_scale_weight * nll.mean()
+        return loss
 
     def _ensure_bc_optim(self) -> torch.optim.Optimizer:
         if self.bc_optim is None:
@@ -364,7 +380,7 @@ class Trainer:
         losses = []
         every, t_ckpt = self.cfg.checkpoint.every_seconds, time.monotonic()
         for _ in range(todo):
-            loss = self._bc_loss(self._bc_batch())
+            loss = self._bc_loss(self._bc_batch(), spread=True)
             self.bc_optim.zero_grad(set_to_none=True)
             loss.backward()
             self.bc_optim.step()

@@ -30,6 +30,9 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md);
                            # 3000 (run v2) left the cloning loss at 0.37, still falling
   bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
+  bc_scale_weight: 1.0     # cloning also fits the policy's spread to its error: the untrained spread (~uniform over
+                           # the action box) kept SAC's own episodes from reaching (v3 clone sampled: 0 / 4 stopped)
+  alpha_init: 0.01         # NOT the paper (1.0): the temperature v3 and v4 fell to within 6k frames
   bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
                            # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
   bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
