@@ -319,17 +319,19 @@ class Trainer:
         extra = self.replay.demo.storage[stops[torch.randint(len(stops), (n_stop,))]]
         return torch.cat([batch.select(*extra.keys(True, True)), extra])
 
-    def _bc_loss(self, batch: TensorDictBase, *, spread: bool = False) -> torch.Tensor:
+    def _bc_loss(self, batch: TensorDictBase) -> torch.Tensor:
         """The actor's deterministic action against the batch's actions: squared error in units of the action bounds,
         the mean over the motion coordinates plus `bc_stop_weight` x the stop's, in which the transitions that stop
         and those that go on weigh half each.
 
-        `spread` (pre-SAC cloning with `sac.bc_scale_weight` > 0) adds `bc_scale_weight` x the negative
-        log-likelihood of the demo actions under the policy's TanhNormal with its location held fixed: the spread
-        (`scale`) is fitted to the clone's own error, per state and coordinate. Without it the clone keeps the
-        untrained spread (pre-tanh scale ~1, nearly uniform over the action box), and SAC's exploratory episodes
-        hardly reach the object (measured on the run-v3 clone: 0 of 4 training episodes stopped with sampled
-        actions, 3 of 4 with the deterministic ones)."""
+        With `sac.bc_scale_weight` > 0 it adds `bc_scale_weight` x the negative log-likelihood of the demo
+        actions under the policy's TanhNormal with its location held fixed: the spread (`scale`) is fitted to the
+        clone's own error, per state and coordinate. Without it the clone keeps the untrained spread (pre-tanh scale
+        ~1, nearly uniform over the action box), and SAC's exploratory episodes hardly reach the object (measured on
+        the run-v3 clone: 0 of 4 training episodes stopped with sampled actions, 3 of 4 with the deterministic
+        ones). Both cloning before SAC and cloning beside it (`sac.bc_weight`) fit it: beside SAC without it, the
+        spread that cloning fitted was back to ~uniform within 600 updates (run v5: entropy -277 -> -180; Adam takes
+        full steps on a gradient that only SAC's term gives)."""
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
         target = batch.get("action")
@@ -343,7 +345,7 @@ class Trainer:
         else:
             stop_term = stop_err.mean()
         loss = err[..., :-1].mean() + self.cfg.sac.bc_stop_weight * stop_term
-        if spread and self.cfg.sac.bc_scale_weight > 0:
+        if self.cfg.sac.bc_scale_weight > 0:
             # the demo action's pre-tanh value (bounds symmetric: a = high tanh(x)), off the saturated ends
             x = torch.atanh((target / self._action_scale).clamp(-0.999, 0.999))
             scale = out.get("scale")
@@ -380,7 +382,7 @@ class Trainer:
         losses = []
         every, t_ckpt = self.cfg.checkpoint.every_seconds, time.monotonic()
         for _ in range(todo):
-            loss = self._bc_loss(self._bc_batch(), spread=True)
+            loss = self._bc_loss(self._bc_batch())
             self.bc_optim.zero_grad(set_to_none=True)
             loss.backward()
             self.bc_optim.step()
