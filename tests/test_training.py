@@ -216,8 +216,9 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     history = json.loads((tmp_path / "eval.json").read_text())["history"]
     assert [h["frames"] for h in history] == [16, 32]
     # each evaluation keeps the policy it measured
-    assert [h["policy"] for h in history] == [f"policies/policy-{n:010d}.pt" for n in (16, 32)]
+    assert [h["policy"] for h in history] == [f"policies/{n:010d}/policy.pt" for n in (16, 32)]
     assert read_policy(tmp_path / history[0]["policy"])["meta"]["last_eval"]["frames"] == 16
+    assert load_adapter(tmp_path / "policies" / f"{16:010d}" / "adapter.pt", trainer.spec) is not None
     from crossgrasp.viz.curves import plot_learning_curve, read_scalar
 
     assert Image.open(plot_learning_curve(tmp_path, tmp_path / "curve.png")).format == "PNG"

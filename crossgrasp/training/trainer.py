@@ -16,7 +16,7 @@ With `sac.bc_updates` > 0 the actor is first cloned on the demo buffer (`Trainer
 Beside SAC, the learned adapter is trained with its own optimiser (`crossgrasp.training.adapter`), `adapter.
 updates_per_frame` updates per frame; every `eval.every_frames` frames the deterministic policy is evaluated on
 held-out objects (`crossgrasp.training.evaluate`: success rate, mean Q1 of the successes), logged, and kept in
-`eval.json`, beside the policy it measured (`policies/policy-<frames>.pt`). Scalars go to TorchRL's `CSVLogger` and, when `log.wandb`, its `WandbLogger` (offline by default). Each
+`eval.json`, beside the policy and adapter it measured (`policies/<frames>/`). Scalars go to TorchRL's `CSVLogger` and, when `log.wandb`, its `WandbLogger` (offline by default). Each
 checkpoint also writes `policy.pt` (the actor alone, `crossgrasp.training.policy`) and `adapter.pt` (a standard adapter
 checkpoint) for evaluation, transfer and the demo.
 
@@ -421,10 +421,12 @@ class Trainer:
             "train_seconds": self.counters["train_seconds"], "eval_seconds": time.perf_counter() - t0,
             **{k: v for k, v in result.items() if k != "records"},
         }  # fmt: skip
-        snapshot = self.out / "policies" / f"policy-{self.counters['frames']:010d}.pt"
-        snapshot.parent.mkdir(parents=True, exist_ok=True)
-        self._save_policy(snapshot, last_eval=entry)  # the policy this entry measured, to evaluate further or ship
-        entry["policy"] = str(snapshot.relative_to(self.out))
+        snapshot = self.out / "policies" / f"{self.counters['frames']:010d}"  # what this entry measured, to ship
+        snapshot.mkdir(parents=True, exist_ok=True)  # or evaluate further (benchmarks/eval_policy.py --policy)
+        meta = self._save_policy(snapshot / "policy.pt", last_eval=entry)
+        if self.cotrain is not None:
+            save_adapter(snapshot / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
+        entry["policy"] = str((snapshot / "policy.pt").relative_to(self.out))
         self.evals.append(entry)
         _atomic_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
         return entry
