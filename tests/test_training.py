@@ -82,6 +82,15 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
     with torch.no_grad():
         after = float(spread.actor(probe.clone())["scale"].mean())
     assert after < 0.7 * before, (before, after)
+    # sac.critic_warmup: critic-only updates on the demos before the first frame; the actor waits
+    warm = Trainer(_cfg(tmp_path / "warm", *reuse, "sac.critic_warmup=20", "collector.total_frames=0"))
+    actor0, critic0 = _params(warm.actor).clone(), _params(warm.loss.qvalue_network_params).clone()
+    warm.run()
+    assert warm.counters["critic_warmup"] == 20 and warm.counters["updates"] == 0
+    assert torch.equal(_params(warm.actor), actor0) and not torch.equal(
+        _params(warm.loss.qvalue_network_params), critic0
+    )
+    assert json.loads((tmp_path / "warm" / "critic_warmup.json").read_text())["updates"] == 20
     # sac.init_policy starts the actor from a policy file (a clone made before); another model's file is refused
     policy = tmp_path / "policy.pt"
     started = Trainer(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))

@@ -65,15 +65,17 @@ class SACSettings:
     bc_weight: float = 0.0  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
     bc_scale_weight: float = 0.0  # > 0: cloning also fits the policy's spread to its own error (maximum likelihood)
     alpha_init: float = 1.0  # SAC's initial temperature (the predecessor's log alpha starts at 0)
+    critic_warmup: int = 0  # critic-only updates on the demo buffer before the first frame (the actor waits)
     bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
     # (crossgrasp.training.loss); True: plain SACLoss on the summed reward (runs before 2026-12-14 trained so)
     init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
 
     def __post_init__(self) -> None:
-        if min(self.bc_weight, self.bc_stop_weight, self.bc_updates, self.bc_scale_weight) < 0:
+        if min(self.bc_weight, self.bc_stop_weight, self.bc_updates, self.bc_scale_weight, self.critic_warmup) < 0:
             raise ValueError(
-                f"sac.bc_weight, sac.bc_stop_weight, sac.bc_updates and sac.bc_scale_weight must be >= 0, got "
-                f"{self.bc_weight}, {self.bc_stop_weight}, {self.bc_updates}, {self.bc_scale_weight}"
+                f"sac.bc_weight, sac.bc_stop_weight, sac.bc_updates, sac.bc_scale_weight and sac.critic_warmup must "
+                f"be >= 0, got {self.bc_weight}, {self.bc_stop_weight}, {self.bc_updates}, {self.bc_scale_weight}, "
+                f"{self.critic_warmup}"
             )
         if not self.alpha_init > 0:
             raise ValueError(f"sac.alpha_init must be > 0 (a temperature), got {self.alpha_init}")

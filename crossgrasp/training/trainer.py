@@ -130,8 +130,8 @@ class Trainer:
             rp.env_capacity, rp.demo_capacity, seed=config.seed, memmap_dir=self.out / "memmap" if rp.memmap else None
         )
         self.counters = {
-            "frames": 0, "updates": 0, "adapter_updates": 0, "bc_updates": 0, "episodes": 0, "successes": 0,
-            "demo_transitions": 0, "train_seconds": 0.0,
+            "frames": 0, "updates": 0, "adapter_updates": 0, "bc_updates": 0, "critic_warmup": 0, "episodes": 0,
+            "successes": 0, "demo_transitions": 0, "train_seconds": 0.0,
         }  # fmt: skip
         self.evals: list[dict] = []
         self.keys = stored_keys(config)
@@ -264,6 +264,45 @@ class Trainer:
         return stats
 
     # -- one update ------------------------------------------------------------------------------------------------
+    def warm_up_critic(self) -> dict[str, float]:
+        """`sac.critic_warmup` updates of the critics (and their targets) alone, on the demo buffer, before the first
+        frame (not in the paper; resumable: counted in `counters["critic_warmup"]`). The actor, cloned, waits: SAC's
+        actor otherwise follows the gradient of a critic that has seen a few hundred batches (run v6: the clone's
+        deterministic stops on training objects went from 4 / 4 to 0 / 4 within 2,600 updates)."""
+        todo = self.cfg.sac.critic_warmup - self.counters["critic_warmup"]
+        if todo <= 0 or not len(self.replay.demo):
+            return {}
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=self.cfg.sac.critic_warmup, initial=self.counters["critic_warmup"], desc="critic warm-up")
+        every, t_ckpt, losses = self.cfg.checkpoint.every_seconds, time.monotonic(), []
+        opt = self.optim["critic"]
+        for _ in range(todo):
+            loss, _ = self.loss.qvalue_v2_loss(self.replay.sample(self.cfg.sac.batch_size))
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"non-finite critic loss in warm-up step {self.counters['critic_warmup']}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            self.updater.step()
+            losses.append(float(loss.detach()))
+            self.counters["critic_warmup"] += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{losses[-1]:.3g}")
+            if (
+                every > 0
+                and time.monotonic() - t_ckpt >= every
+                and self.counters["critic_warmup"] < self.cfg.sac.critic_warmup
+            ):
+                self.save()
+                t_ckpt = time.monotonic()
+        if bar is not None:
+            bar.close()
+        return {"critic_loss_first": losses[0], "critic_loss_last": float(np.mean(losses[-20:]))}
+
     def update(self) -> dict[str, float]:
         """One SAC update (and the adapter's share of updates). With `sac.bc_weight` > 0 the actor's objective is
         SAC's actor loss divided by its own magnitude (~ |Q|, detached) plus `bc_weight` x the cloning loss on a demo
@@ -451,6 +490,12 @@ class Trainer:
                 _atomic_json(self.out / "bc.json", {**bc, "updates": self.counters["bc_updates"]})
                 if cfg.eval.every_frames and not self.evals:  # the clone alone, before any SAC update
                     log.info("evaluation of the cloned policy: %s", self.evaluate())
+                self.save()
+        if self.counters["critic_warmup"] < cfg.sac.critic_warmup:
+            warm = self.warm_up_critic()
+            if warm:
+                log.info("critic warm-up: %s", warm)
+                _atomic_json(self.out / "critic_warmup.json", {**warm, "updates": self.counters["critic_warmup"]})
                 self.save()
         remaining = cfg.collector.total_frames - self.counters["frames"]
         loggers = [CSVLogger(exp_name="log", log_dir=str(self.out))]
