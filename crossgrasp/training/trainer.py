@@ -53,7 +53,13 @@ from crossgrasp.training.env import make_grasp_env, make_train_env
 from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
 from crossgrasp.training.policy import model_config, read_policy, save_policy
 
-__all__ = ["Trainer", "make_grasp_env", "make_train_env", "stored_keys"]  # the env factories: training.env
+__all__ = [
+    "Trainer",
+    "make_grasp_env",
+    "make_train_env",
+    "stored_keys",
+    "training_objects",
+]  # the env factories: training.env
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +70,26 @@ def stored_keys(config: TrainConfig) -> list:
     """What a transition keeps in the replay buffers: the models' inputs, the action, and the next step's."""
     obs = [keys.QPOS, keys.S_KEY, keys.IBS]  # qpos: the single variant's input, and the adapter's requests
     return [*obs, "action", *[("next", k) for k in (*obs, *_NEXT)]]
+
+
+def training_objects(config: TrainConfig, spec):
+    """The objects a recipe trains on: `config.objects`, only those with grasps of `spec` in the store when
+    `objects_from_store`, the first `object_limit` of them."""
+    from crossgrasp.demos.store import GraspStore
+    from crossgrasp.objects import load_object_set
+
+    full = load_object_set(config.objects)
+    if config.objects_from_store:
+        if not config.demos.store:
+            raise ValueError("objects_from_store needs demos.store (a grasp store's root)")
+        store = GraspStore(config.demos.store, spec.name)
+        names = [n for n in store.done() if n in full and len(store.load(n))]
+        if not names:
+            raise ValueError(f"no grasps of {spec.name} on set {config.objects!r} in {store.folder}")
+        full = full.subset(names)
+    if config.object_limit is not None:
+        full = full.subset(full.names[: config.object_limit])
+    return full
 
 
 class Trainer:
@@ -154,21 +180,7 @@ class Trainer:
             raise CheckpointError(f"sac.init_policy: {path} does not fit this run's actor: {exc}") from exc
 
     def _objects(self):
-        from crossgrasp.demos.store import GraspStore
-        from crossgrasp.objects import load_object_set
-
-        full = load_object_set(self.cfg.objects)
-        if self.cfg.objects_from_store:
-            if not self.cfg.demos.store:
-                raise ValueError("objects_from_store needs demos.store (a grasp store's root)")
-            store = GraspStore(self.cfg.demos.store, self.spec.name)
-            names = [n for n in store.done() if n in full and len(store.load(n))]
-            if not names:
-                raise ValueError(f"no grasps of {self.spec.name} on set {self.cfg.objects!r} in {store.folder}")
-            full = full.subset(names)
-        if self.cfg.object_limit is not None:
-            full = full.subset(full.names[: self.cfg.object_limit])
-        return full
+        return training_objects(self.cfg, self.spec)
 
     def _make_env(self, seed: int | None = None):
         return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed, self.adapter_module)
