@@ -457,3 +457,9 @@ def test_an_update_with_the_immediate_reach_loss_moves_every_network(toy_batch):
     torch.manual_seed(5)
     loss = _reach_loss()
     _one_update(loss, SoftUpdate(loss, tau=0.005), rb.sample())
+
+
+def test_target_entropy_per_dimension_shifts_the_target_by_dim_nats():
+    dim = len(policy_bounds(load_hand("shadow"), SMALL))
+    default = target_entropy("shadow", SMALL)
+    assert target_entropy("shadow", SMALL, per_dim=-2.4) == pytest.approx(default - 1.4 * dim)

@@ -157,11 +157,12 @@ def action_bounds(spec: HandSpec, cfg: ModelConfig) -> torch.Tensor:
     return joint_bounds(spec, cfg) if cfg.variant == "single" else policy_bounds(spec, cfg)
 
 
-def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None) -> float:
-    """SAC's target entropy in the units of the bounded action: -dim + sum(log high) (see the module docstring)."""
+def target_entropy(hand: str | HandSpec, config: ModelConfig | None = None, per_dim: float = -1.0) -> float:
+    """SAC's target entropy in the units of the bounded action: per_dim x dim + sum(log high), i.e. `per_dim` nats
+    per coordinate of the action scaled to [-1, 1] (-1: the predecessor's -dim; see the module docstring)."""
     cfg = config or ModelConfig()
     high = action_bounds(_spec(hand), cfg)
-    return float(-len(high) + torch.log(high).sum())
+    return float(per_dim * len(high) + torch.log(high).sum())
 
 
 def _network(role: str, hand: str | HandSpec, config: ModelConfig | None, outputs: int = 1) -> nn.Module:

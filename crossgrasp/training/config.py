@@ -65,6 +65,7 @@ class SACSettings:
     bc_weight: float = 0.0  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
     bc_scale_weight: float = 0.0  # > 0: cloning also fits the policy's spread to its own error (maximum likelihood)
     alpha_init: float = 1.0  # SAC's initial temperature (the predecessor's log alpha starts at 0)
+    target_entropy_per_dim: float = -1.0  # nats per action coordinate in [-1, 1] units (the predecessor's -dim)
     critic_warmup: int = 0  # critic-only updates on the demo buffer before the first frame (the actor waits)
     bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
     # (crossgrasp.training.loss); True: plain SACLoss on the summed reward (runs before 2026-12-14 trained so)

@@ -132,7 +132,7 @@ class Trainer:
             self._init_actor(config.sac.init_policy)
         sac_kw = {
             "num_qvalue_nets": 2,
-            "target_entropy": target_entropy(self.spec, config.model),
+            "target_entropy": target_entropy(self.spec, config.model, config.sac.target_entropy_per_dim),
             "deactivate_vmap": True,
             "alpha_init": config.sac.alpha_init,
         }

@@ -33,6 +33,9 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_scale_weight: 1.0     # cloning also fits the policy's spread to its error: the untrained spread (~uniform over
                            # the action box) kept SAC's own episodes from reaching (v3 clone sampled: 0 / 4 stopped)
   alpha_init: 0.01         # NOT the paper (1.0): the temperature v3 and v4 fell to within 6k frames
+  target_entropy_per_dim: -2.4  # NOT the paper (-1): the clone's own spread (entropy -277 against -225); at the
+                           # paper's target SAC spreads the actions 4x wider and its episodes stop reaching (v7)
+  critic_warmup: 3000      # NOT the paper: the critic learns the demo returns before the actor follows it (v6)
   bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
                            # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
   bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
