@@ -302,6 +302,10 @@ def test_the_cpu_and_paper_recipes_state_their_scales():
     assert (paper.observation.ibs_v, paper.observation.ibs_points) == (20, 4096)
     assert paper.collector.total_frames * paper.sac.updates_per_frame == 800_000
     assert (paper.replay.env_capacity, paper.replay.demo_capacity, paper.replay.memmap) == (100_000, 50_000, True)
+    # the predecessor's SAC: no cloning, no warm-up, its temperature and entropy target, reaching not bootstrapped
+    s = paper.sac
+    assert (s.bc_updates, s.bc_weight, s.bc_scale_weight, s.critic_warmup, s.init_policy) == (0, 0.0, 0.0, 0, None)
+    assert (s.alpha_init, s.target_entropy_per_dim, s.bootstrap_reach) == (1.0, -1.0, False)
     cpu = load_train_config(ROOT / "recipes" / "train" / "cpu.yaml")
     assert cpu.adapter.trained and cpu.eval.every_frames > 0 and cpu.demos.episodes > 0
     # its stated budget: ~53 KiB per transition at 512 IBS points, both buffers in RAM well under this machine's 24 GiB
