@@ -10,7 +10,7 @@ crossgrasp synth --hand NAME --objects SET [--recipe YAML] [--limit N] [--worker
 crossgrasp demos record --hand NAME [--store DIR] [--episodes N] [--out DIR]   demo buffer + the expert's success rate
 crossgrasp demos gif --hand NAME [--store DIR] [--object NAME] [--out GIF]     a GIF of one demonstration
 crossgrasp train RECIPE.yaml [--resume] [section.field=value ...]   SAC training (recipes/train/)
-crossgrasp plot-run RUN_DIR [--out PNG]     the learning curve of a training run (eval.json, log/)
+crossgrasp plot-run RUN_DIR... [--out PNG]  the learning curve of a training run (eval.json, log/), or runs compared
 crossgrasp evaluate --policy PT --hand NAME [--adapter PT] [--objects SET] [--object-limit N] [--poses ...]
                                            success rate and mean Q1 on the fixed test poses
 crossgrasp demo [--out DIR]                the main job available today: the hand gallery and a summary
@@ -120,9 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     tn.add_argument("--resume", action="store_true", help="continue from the run folder's checkpoint")
     tn.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    pr = verbs.add_parser("plot-run", help="the learning curve of a training run as a PNG")
-    pr.add_argument("run", type=Path, help="a training run's folder (checkpoint.out)")
-    pr.add_argument("--out", type=Path, default=None, help="default: RUN/learning_curve.png")
+    pr = verbs.add_parser("plot-run", help="the learning curve of a training run (or several, compared) as a PNG")
+    pr.add_argument("run", type=Path, nargs="+", help="a training run's folder (checkpoint.out); several: compared")
+    pr.add_argument("--out", type=Path, default=None, help="default: RUN/learning_curve.png (one run)")
 
     ev = verbs.add_parser("evaluate", help="a policy on the fixed test poses of held-out objects: success rate, Q1")
     ev.add_argument("--policy", type=Path, required=True, help="a policy file (a training run's policy.pt)")
@@ -659,12 +659,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.verb == "evaluate":
         return _evaluate(args)
     if args.verb == "plot-run":
-        from crossgrasp.viz.curves import plot_learning_curve
+        from crossgrasp.viz.curves import plot_learning_curve, plot_run_comparison
 
-        if not args.run.is_dir():
-            print(f"error: {args.run} is not a training run's folder")
+        bad = [str(r) for r in args.run if not r.is_dir()]
+        if bad:
+            print(f"error: {', '.join(bad)}: not a training run's folder")
             return 2
-        print(plot_learning_curve(args.run, args.out or args.run / "learning_curve.png"))
+        if len(args.run) == 1:
+            print(plot_learning_curve(args.run[0], args.out or args.run[0] / "learning_curve.png"))
+            return 0
+        if args.out is None:
+            print("error: comparing runs needs --out PNG")
+            return 2
+        print(plot_run_comparison(args.run, args.out))
         return 0
     if args.verb == "demo":
         return _demo(args.out)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_learning_curve", "read_scalar"]
+__all__ = ["plot_learning_curve", "plot_run_comparison", "read_scalar"]
 
 
 def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -79,6 +79,43 @@ def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None =
         ax_l.plot(qs, qv, color="tab:gray", alpha=0.6)
         ax_l.set_yscale("log")
         ax_l.set_ylabel("critic loss", color="tab:gray")
+    fig.tight_layout()
+    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
+    plt.close(fig)
+    return out
+
+
+def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list[str] | None = None) -> Path:
+    """A PNG comparing runs' held-out evaluations (eval.json): success rate (top) and stop rate (bottom) against
+    frames, one line per run (a run without evaluations is left out of the plot, named in the legend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crossgrasp.viz.episode import atomic_save
+
+    labels = labels or [Path(r).name for r in runs]
+    if len(labels) != len(runs):
+        raise ValueError(f"{len(labels)} labels for {len(runs)} runs")
+    fig, (ax_sr, ax_stop) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
+    for run, label in zip(runs, labels, strict=True):
+        path = Path(run) / "eval.json"
+        evals = json.loads(path.read_text())["history"] if path.exists() else []
+        if not evals:
+            ax_sr.plot([], [], label=f"{label} (no evaluation)")
+            continue
+        f = [e["frames"] for e in evals]
+        ax_sr.plot(f, [100 * e["success_rate"] for e in evals], "o-", label=label)
+        ax_stop.plot(f, [100 * e["stop_rate"] for e in evals], "o-", label=label)
+    ax_sr.set_ylabel("held-out success (%)")
+    ax_stop.set_ylabel("held-out stops (%)")
+    ax_stop.set_xlabel("env frames")
+    for ax in (ax_sr, ax_stop):
+        ax.set_ylim(0, 100)
+        ax.grid(alpha=0.3)
+    ax_sr.legend(fontsize=8)
+    ax_sr.set_title("deterministic policy on each run's held-out episodes")
     fig.tight_layout()
     out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
     plt.close(fig)
