@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr = verbs.add_parser("plot-run", help="the learning curve of a training run (or several, compared) as a PNG")
     pr.add_argument("run", type=Path, nargs="+", help="a training run's folder (checkpoint.out); several: compared")
     pr.add_argument("--out", type=Path, default=None, help="default: RUN/learning_curve.png (one run)")
+    pr.add_argument("--labels", nargs="*", default=None, help="one legend label per run (comparing; default: names)")
 
     ev = verbs.add_parser("evaluate", help="a policy on the fixed test poses of held-out objects: success rate, Q1")
     ev.add_argument("--policy", type=Path, required=True, help="a policy file (a training run's policy.pt)")
@@ -671,7 +672,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.out is None:
             print("error: comparing runs needs --out PNG")
             return 2
-        print(plot_run_comparison(args.run, args.out))
+        try:
+            print(plot_run_comparison(args.run, args.out, labels=args.labels))
+        except ValueError as exc:
+            print(f"error: {exc}")
+            return 2
         return 0
     if args.verb == "demo":
         return _demo(args.out)

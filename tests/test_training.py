@@ -237,6 +237,7 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     assert cli(["plot-run", str(tmp_path), str(tmp_path / "empty"), "--out", str(tmp_path / "runs.png")]) == 0
     assert Image.open(tmp_path / "runs.png").format == "PNG"
     assert cli(["plot-run", str(tmp_path), str(tmp_path / "empty")]) == 2  # comparing needs --out
+    assert cli(["plot-run", str(tmp_path), str(tmp_path / "empty"), "--out", "x.png", "--labels", "one"]) == 2
     assert cli(["plot-run", str(tmp_path / "missing")]) == 2
     assert read_scalar(tmp_path, "frames")[1].tolist() == [16.0, 32.0]
     assert all(h["episodes"] == 2 and h["mean_steps"] == 6 for h in history)  # 1 object x 2 poses, capped at 6

@@ -30,17 +30,14 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md);
                            # 3000 (run v2) left the cloning loss at 0.37, still falling
   bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
-  bc_scale_weight: 1.0     # cloning also fits the policy's spread to its error: the untrained spread (~uniform over
-                           # the action box) kept SAC's own episodes from reaching (v3 clone sampled: 0 / 4 stopped)
-  alpha_init: 0.01         # NOT the paper (1.0): the temperature v3 and v4 fell to within 6k frames
-  target_entropy_per_dim: -2.4  # NOT the paper (-1): the clone's own spread (entropy -277 against -225); at the
-                           # paper's target SAC spreads the actions 4x wider and its episodes stop reaching (v7)
-  critic_warmup: 3000      # NOT the paper: the critic learns the demo returns before the actor follows it (v6)
   bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
                            # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
   bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
                            # runs v1-v3 bootstrapped it, and SAC traded the clone's stops for touching on (v3: 79 -> 21 %)
   # init_policy: checkpoints/policy/shadow_cpu/policy.pt   # start from a clone already made (then bc_updates: 0)
+  # Tried and left off (RESULTS.md, "Runs v4-v9"): bc_scale_weight (fit the spread), critic_warmup, alpha_init,
+  # target_entropy_per_dim, a 10x slower actor: with them the held-out stops fell to 12-17 % by 10k frames (v8, v9)
+  # against 75 % without (v4).
 replay:
   env_capacity: 60000
   demo_capacity: 40000
