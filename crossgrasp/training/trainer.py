@@ -281,17 +281,11 @@ class Trainer:
         frame (not in the paper; resumable: counted in `counters["critic_warmup"]`). The actor, cloned, waits: SAC's
         actor otherwise follows the gradient of a critic that has seen a few hundred batches (run v6: the clone's
         deterministic stops on training objects went from 4 / 4 to 0 / 4 within 2,600 updates)."""
-        todo = self.cfg.sac.critic_warmup - self.counters["critic_warmup"]
-        if todo <= 0 or not len(self.replay.demo):
+        if self.cfg.sac.critic_warmup <= self.counters["critic_warmup"] or not len(self.replay.demo):
             return {}
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=self.cfg.sac.critic_warmup, initial=self.counters["critic_warmup"], desc="critic warm-up")
-        every, t_ckpt, losses = self.cfg.checkpoint.every_seconds, time.monotonic(), []
         opt = self.optim["critic"]
-        for _ in range(todo):
+
+        def step() -> float:
             loss, _ = self.loss.qvalue_v2_loss(self.replay.sample(self.cfg.sac.batch_size))
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"non-finite critic loss in warm-up step {self.counters['critic_warmup']}")
@@ -299,21 +293,32 @@ class Trainer:
             loss.backward()
             opt.step()
             self.updater.step()
-            losses.append(float(loss.detach()))
-            self.counters["critic_warmup"] += 1
+            return float(loss.detach())
+
+        losses = self._pretrain_loop("critic_warmup", self.cfg.sac.critic_warmup, "critic warm-up", step)
+        return {"critic_loss_first": losses[0], "critic_loss_last": float(np.mean(losses[-20:]))}
+
+    def _pretrain_loop(self, counter: str, total: int, desc: str, step) -> list[float]:
+        """`step()` (one optimiser step; returns its loss) until `counters[counter]` reaches `total`, with a progress
+        bar and a checkpoint every `checkpoint.every_seconds` (the counter makes it resumable); returns the losses."""
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, initial=self.counters[counter], desc=desc)
+        every, t_ckpt, losses = self.cfg.checkpoint.every_seconds, time.monotonic(), []
+        while self.counters[counter] < total:
+            losses.append(step())
+            self.counters[counter] += 1
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(loss=f"{losses[-1]:.3g}")
-            if (
-                every > 0
-                and time.monotonic() - t_ckpt >= every
-                and self.counters["critic_warmup"] < self.cfg.sac.critic_warmup
-            ):
+                bar.set_postfix(loss=f"{losses[-1]:.4g}")
+            if every > 0 and time.monotonic() - t_ckpt >= every and self.counters[counter] < total:
                 self.save()
                 t_ckpt = time.monotonic()
         if bar is not None:
             bar.close()
-        return {"critic_loss_first": losses[0], "critic_loss_last": float(np.mean(losses[-20:]))}
+        return losses
 
     def update(self) -> dict[str, float]:
         """One SAC update (and the adapter's share of updates). With `sac.bc_weight` > 0 the actor's objective is
@@ -421,32 +426,18 @@ class Trainer:
         It starts SAC from a policy that already reaches and closes like the demonstrations, which a short CPU budget
         cannot afford to discover; the critic still learns from scratch (on mostly demo transitions at first)."""
         sac = self.cfg.sac
-        todo = sac.bc_updates - self.counters["bc_updates"]
-        if todo <= 0 or not len(self.replay.demo):
+        if sac.bc_updates <= self.counters["bc_updates"] or not len(self.replay.demo):
             return {}
-        self._ensure_bc_optim()
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
+        opt = self._ensure_bc_optim()
 
-            bar = tqdm(total=sac.bc_updates, initial=self.counters["bc_updates"], desc="behaviour cloning")
-        losses = []
-        every, t_ckpt = self.cfg.checkpoint.every_seconds, time.monotonic()
-        for _ in range(todo):
+        def step() -> float:
             loss = self._bc_loss(self._bc_batch())
-            self.bc_optim.zero_grad(set_to_none=True)
+            opt.zero_grad(set_to_none=True)
             loss.backward()
-            self.bc_optim.step()
-            losses.append(float(loss.detach()))
-            self.counters["bc_updates"] += 1
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(loss=f"{losses[-1]:.4f}")
-            if every > 0 and time.monotonic() - t_ckpt >= every and self.counters["bc_updates"] < sac.bc_updates:
-                self.save()
-                t_ckpt = time.monotonic()
-        if bar is not None:
-            bar.close()
+            opt.step()
+            return float(loss.detach())
+
+        losses = self._pretrain_loop("bc_updates", sac.bc_updates, "behaviour cloning", step)
         return {"bc_loss_first": losses[0], "bc_loss_last": float(np.mean(losses[-20:]))}
 
     # -- evaluation ------------------------------------------------------------------------------------------------
