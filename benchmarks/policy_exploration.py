@@ -38,6 +38,7 @@ def main() -> None:
     from crossgrasp import keys
     from crossgrasp.adaptation.checkpoint import load_adapter
     from crossgrasp.demos.replay import DemoSeededReplay
+    from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.hands import load_hand
     from crossgrasp.training import load_train_config
     from crossgrasp.training.env import make_train_env
@@ -65,7 +66,7 @@ def main() -> None:
             rows.append(
                 {
                     "steps": len(tr),
-                    "touching_steps": int((nxt["reward"].squeeze(-1) > -3.0).sum()),
+                    "touching_steps": int((nxt["reward"].squeeze(-1) > EnvConfig().step_penalty).sum()),
                     "stopped": bool(nxt[keys.STOPPED][-1]),
                     "success": bool(nxt[keys.SUCCESS][-1]),
                 }

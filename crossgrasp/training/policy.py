@@ -19,7 +19,7 @@ from crossgrasp.hands.spec import HandSpec
 from crossgrasp.models import ModelConfig, make_actor
 from crossgrasp.provenance import code_version
 
-__all__ = ["POLICY_FORMAT", "load_policy", "read_policy", "save_policy"]
+__all__ = ["POLICY_FORMAT", "load_policy", "load_weights", "read_policy", "save_policy"]
 
 POLICY_FORMAT = "crossgrasp-policy-1"
 
@@ -61,8 +61,13 @@ def load_policy(path: str | os.PathLike, hand: str | HandSpec, example=None):
     if example is not None:
         with torch.no_grad():
             actor(example.clone())
+    load_weights(actor, payload, f"{path}: the weights do not fit a {cfg.variant} actor for {spec.name!r}")
+    return actor.eval()
+
+
+def load_weights(actor, payload: dict, what: str) -> None:
+    """A policy payload's weights into `actor` (a `CheckpointError` starting with `what` when they do not fit)."""
     try:
         actor.load_state_dict(payload["actor"])
     except (RuntimeError, KeyError) as exc:
-        raise CheckpointError(f"{path}: the weights do not fit a {cfg.variant} actor for {spec.name!r}: {exc}") from exc
-    return actor.eval()
+        raise CheckpointError(f"{what}: {exc}") from exc

@@ -51,7 +51,7 @@ from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
 from crossgrasp.training.env import make_grasp_env, make_train_env
 from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
-from crossgrasp.training.policy import model_config, read_policy, save_policy
+from crossgrasp.training.policy import load_weights, model_config, read_policy, save_policy
 
 __all__ = [
     "Trainer",
@@ -174,10 +174,7 @@ class Trainer:
                 f"sac.init_policy: {path} was trained with model {payload['model']}, this recipe has "
                 f"{dataclasses.asdict(self.cfg.model)}"
             )
-        try:
-            self.actor.load_state_dict(payload["actor"])
-        except (RuntimeError, KeyError) as exc:
-            raise CheckpointError(f"sac.init_policy: {path} does not fit this run's actor: {exc}") from exc
+        load_weights(self.actor, payload, f"sac.init_policy: {path} does not fit this run's actor")
 
     def _objects(self):
         return training_objects(self.cfg, self.spec)
@@ -465,9 +462,7 @@ class Trainer:
         }  # fmt: skip
         snapshot = self.out / "policies" / f"{self.counters['frames']:010d}"  # what this entry measured, to ship
         snapshot.mkdir(parents=True, exist_ok=True)  # or evaluate further (benchmarks/eval_policy.py --policy)
-        meta = self._save_policy(snapshot / "policy.pt", last_eval=entry)
-        if self.cotrain is not None:
-            save_adapter(snapshot / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
+        self._save_policy(snapshot, last_eval=entry)
         entry["policy"] = str((snapshot / "policy.pt").relative_to(self.out))
         self.evals.append(entry)
         _atomic_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
@@ -614,12 +609,11 @@ class Trainer:
         for old in [*self.out.glob("replay-*"), self.out / "replay"]:
             if old.name != tag and old.is_dir():
                 shutil.rmtree(old, ignore_errors=True)
-        meta = self._save_policy(self.out / "policy.pt", last_eval=self.evals[-1] if self.evals else None)
-        if self.cotrain is not None:
-            save_adapter(self.out / "adapter.pt", self.cotrain.adapter, {"hand": self.spec.name, **meta})
+        self._save_policy(self.out, last_eval=self.evals[-1] if self.evals else None)
 
-    def _save_policy(self, path: Path, last_eval: dict | None) -> dict:
-        """The actor as a policy file (`crossgrasp.training.policy`) with the run's counters, recipe and code."""
+    def _save_policy(self, folder: Path, last_eval: dict | None) -> None:
+        """`folder/policy.pt` (the actor, `crossgrasp.training.policy`) and, with a learned adapter, `folder/adapter.pt`,
+        both with the run's counters, recipe and code."""
         meta = {
             "hand": self.spec.name,
             "counters": dict(self.counters),
@@ -629,8 +623,9 @@ class Trainer:
         if last_eval is not None:
             meta["last_eval"] = last_eval
         obs = dataclasses.asdict(self.cfg.observation)
-        save_policy(path, self.actor, self.cfg.model, observation=obs, meta=meta)
-        return meta
+        save_policy(folder / "policy.pt", self.actor, self.cfg.model, observation=obs, meta=meta)
+        if self.cotrain is not None:
+            save_adapter(folder / "adapter.pt", self.cotrain.adapter, meta)
 
     def load(self) -> None:
         """Restore from `out/checkpoint.pt` (refused with a message when it is not this run's or is broken)."""

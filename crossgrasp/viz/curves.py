@@ -29,6 +29,31 @@ def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
+def _evals(run: str | Path) -> list[dict]:
+    """A run's evaluation history (eval.json; empty when it has none)."""
+    path = Path(run) / "eval.json"
+    return json.loads(path.read_text())["history"] if path.exists() else []
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: str | Path) -> Path:
+    """The figure as a PNG at `out`, written atomically; the figure is closed."""
+    from crossgrasp.viz.episode import atomic_save
+
+    fig.tight_layout()
+    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
+    _pyplot().close(fig)
+    return out
+
+
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:
     if len(y) < window or window <= 1:
         return y
@@ -38,15 +63,9 @@ def _smooth(y: np.ndarray, window: int) -> np.ndarray:
 def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None = None) -> Path:
     """A PNG: held-out success rate and mean Q1 against frames (top), training episode success and the critic's
     loss (bottom). Missing pieces are left empty."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from crossgrasp.viz.episode import atomic_save
-
+    plt = _pyplot()
     run = Path(run)
-    evals = json.loads((run / "eval.json").read_text())["history"] if (run / "eval.json").exists() else []
+    evals = _evals(run)
     fig, (ax_eval, ax_train) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     if evals:
         f = np.array([e["frames"] for e in evals], dtype=float)
@@ -79,29 +98,19 @@ def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None =
         ax_l.plot(qs, qv, color="tab:gray", alpha=0.6)
         ax_l.set_yscale("log")
         ax_l.set_ylabel("critic loss", color="tab:gray")
-    fig.tight_layout()
-    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list[str] | None = None) -> Path:
     """A PNG comparing runs' held-out evaluations (eval.json): success rate (top) and stop rate (bottom) against
     frames, one line per run (a run without evaluations is left out of the plot, named in the legend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from crossgrasp.viz.episode import atomic_save
-
+    plt = _pyplot()
     labels = labels or [Path(r).name for r in runs]
     if len(labels) != len(runs):
         raise ValueError(f"{len(labels)} labels for {len(runs)} runs")
     fig, (ax_sr, ax_stop) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     for run, label in zip(runs, labels, strict=True):
-        path = Path(run) / "eval.json"
-        evals = json.loads(path.read_text())["history"] if path.exists() else []
+        evals = _evals(run)
         if not evals:
             ax_sr.plot([], [], label=f"{label} (no evaluation)")
             continue
@@ -116,7 +125,4 @@ def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list
         ax.grid(alpha=0.3)
     ax_sr.legend(fontsize=8)
     ax_sr.set_title("deterministic policy on each run's held-out episodes")
-    fig.tight_layout()
-    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
-    plt.close(fig)
-    return out
+    return _save(fig, out)
