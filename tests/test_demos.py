@@ -375,6 +375,37 @@ def test_demo_seeded_replay_samples_in_proportion_and_round_trips(tmp_path):
         again.load(tmp_path / "nothing")
 
 
+def _transitions(n: int, terminal_every: int, tag: float) -> TensorDict:
+    term = torch.zeros(n, 1, dtype=torch.bool)
+    term[terminal_every - 1 :: terminal_every] = True
+    return TensorDict({"x": torch.full((n, 1), tag), "next": {"terminated": term}}, [n])
+
+
+def test_terminal_share_draws_that_share_of_each_buffers_part_from_its_terminal_transitions():
+    rb = DemoSeededReplay(env_capacity=4000, demo_capacity=1000, seed=0)
+    rb.extend_demos(_transitions(1000, 100, 1.0))  # 10 terminal transitions of 1000
+    rb.extend(_transitions(3000, 200, 0.0))  # 15 of 3000
+    assert torch.equal(rb.terminal_indices("demo"), torch.arange(99, 1000, 100))
+    assert len(rb.terminal_indices("env")) == 15
+    torch.manual_seed(0)
+    plain = rb.sample(4000)
+    assert float(plain["next", "terminated"].float().mean()) < 0.02  # ~0.6 %: uniform sampling
+    batch = rb.sample(4000, terminal_share=0.25)
+    demo, env = batch["x"][:, 0] == 1, batch["x"][:, 0] == 0
+    assert int(demo.sum()) == 1000  # the split between the buffers is unchanged (4000 x 1000 / 4000)
+    # a quarter of each part is terminal, plus the uniform draws' own ~1 %
+    for part in (demo, env):
+        share = float(batch["next", "terminated"][part].float().mean())
+        assert 0.25 <= share < 0.25 + 0.03, share
+    assert batch["index"].shape == (4000,)
+    assert torch.equal(rb.demo.storage[batch["index"][demo]]["next", "terminated"], batch["next", "terminated"][demo])
+    none = DemoSeededReplay(env_capacity=10, demo_capacity=10)
+    none.extend(_transitions(10, 100, 0.0))  # no terminal transition: uniform sampling
+    assert not bool(none.sample(8, terminal_share=0.5)["next", "terminated"].any())
+    with pytest.raises(ValueError, match="terminal_share"):
+        rb.sample(8, terminal_share=1.0)
+
+
 def test_queue_episode_starts_the_next_episode_where_asked_and_refuses_bad_input():
     from crossgrasp.envs import GraspEnv
 

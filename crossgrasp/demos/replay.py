@@ -86,16 +86,43 @@ class DemoSeededReplay:
         n = len(self)
         return len(self.demo) / n if n else 0.0
 
-    def sample(self, batch_size: int) -> TensorDictBase:
-        """A batch of `batch_size` transitions, round(batch_size x demo_share) of them demonstrations."""
+    def terminal_indices(self, name: str) -> torch.Tensor:
+        """The storage indices of the transitions of buffer `name` ("env" or "demo") whose next step is terminal
+        (``("next", "terminated")``: the episode stopped, or lost the object), read off the storage without copying it."""
+        rb = {"env": self.env, "demo": self.demo}[name]
+        n = len(rb)
+        if not n:
+            return torch.zeros(0, dtype=torch.long)
+        flags = getattr(rb.storage, "_storage", None)  # the TensorDict a tensor or memmap storage writes into
+        if flags is not None:
+            flags = flags.get(("next", "terminated"), None)
+        if flags is None:  # another storage: read the flag in chunks
+            flags = torch.cat([rb.storage[i : i + 4096].get(("next", "terminated")) for i in range(0, n, 4096)])
+        return torch.nonzero(flags[:n].reshape(n, -1).any(-1)).flatten()
+
+    def sample(self, batch_size: int, terminal_share: float = 0.0) -> TensorDictBase:
+        """A batch of `batch_size` transitions, round(batch_size x demo_share) of them demonstrations.
+
+        With `terminal_share` > 0, that share of each buffer's part of the batch is drawn uniformly from the
+        buffer's terminal transitions (`terminal_indices`) when it has any (torch's RNG, which a checkpoint keeps),
+        the rest uniformly from all: the episode's outcome (a stop's lift reward, ~0.5 % of the transitions) reaches
+        the critic ~`terminal_share` / 0.005 times more often (stratified sampling, not in the paper)."""
         if len(self) == 0:
             raise RuntimeError("DemoSeededReplay.sample: both buffers are empty; add demos or env transitions first")
+        if not 0.0 <= terminal_share < 1.0:
+            raise ValueError(f"terminal_share must be in [0, 1), got {terminal_share}")
         n_demo = round(batch_size * self.demo_share())
         parts = []
-        if n_demo:
-            parts.append(self.demo.sample(n_demo))
-        if batch_size - n_demo:
-            parts.append(self.env.sample(batch_size - n_demo))
+        for name, rb, n in (("demo", self.demo, n_demo), ("env", self.env, batch_size - n_demo)):
+            if not n:
+                continue
+            term = self.terminal_indices(name) if terminal_share > 0 else None
+            k = round(n * terminal_share) if term is not None and len(term) else 0
+            if n - k:
+                parts.append(rb.sample(n - k))
+            if k:
+                pick = term[torch.randint(len(term), (k,))]  # torch's RNG, as the buffers' own sampling
+                parts.append(rb.storage[pick].set("index", pick))
         return torch.cat(parts) if len(parts) > 1 else parts[0]
 
     def save(self, path: str | os.PathLike) -> None:

@@ -56,6 +56,8 @@ class SACSettings:
     lr_critic: float = 3e-4
     lr_alpha: float = 3e-5
     batch_size: int = 32
+    terminal_share: float = 0.0  # > 0: this share of each SAC batch is terminal transitions (stops, losses) of each
+    # buffer (DemoSeededReplay.sample; not in the paper): the lift's reward reaches the critic more often
     updates_per_frame: float = 1.0
     init_random_frames: int = 0
     bc_updates: int = 0  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
@@ -82,6 +84,8 @@ class SACSettings:
             raise ValueError(f"sac.alpha_init must be > 0 (a temperature), got {self.alpha_init}")
         if not 0 <= self.bc_stop_share < 1:
             raise ValueError(f"sac.bc_stop_share must be in [0, 1), got {self.bc_stop_share}")
+        if not 0 <= self.terminal_share < 1:
+            raise ValueError(f"sac.terminal_share must be in [0, 1), got {self.terminal_share}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -283,7 +283,7 @@ class Trainer:
         opt = self.optim["critic"]
 
         def step() -> float:
-            loss, _ = self.loss.qvalue_v2_loss(self.replay.sample(self.cfg.sac.batch_size))
+            loss, _ = self.loss.qvalue_v2_loss(self._sac_batch())
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"non-finite critic loss in warm-up step {self.counters['critic_warmup']}")
             opt.zero_grad(set_to_none=True)
@@ -317,13 +317,17 @@ class Trainer:
             bar.close()
         return losses
 
+    def _sac_batch(self) -> TensorDictBase:
+        """`sac.batch_size` transitions of both buffers, `sac.terminal_share` of each buffer's part terminal ones."""
+        return self.replay.sample(self.cfg.sac.batch_size, terminal_share=self.cfg.sac.terminal_share)
+
     def update(self) -> dict[str, float]:
         """One SAC update (and the adapter's share of updates). With `sac.bc_weight` > 0 the actor's objective is
         SAC's actor loss divided by its own magnitude (~ |Q|, detached) plus `bc_weight` x the cloning loss on a demo
         batch (TD3+BC's normalisation, Fujimoto & Gu 2021; not in the paper): the clone is kept while the critic
         learns, instead of being traded away for a critic that is still wrong."""
         sac = self.cfg.sac
-        batch = self.replay.sample(sac.batch_size)
+        batch = self._sac_batch()
         out = self.loss(batch)
         actor_loss = out["loss_actor"]
         bc = None
