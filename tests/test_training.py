@@ -83,7 +83,9 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
         after = float(spread.actor(probe.clone())["scale"].mean())
     assert after < 0.7 * before, (before, after)
     # sac.critic_warmup: critic-only updates on the demos before the first frame; the actor waits
-    warm = Trainer(_cfg(tmp_path / "warm", *reuse, "sac.critic_warmup=20", "collector.total_frames=0"))
+    warm = Trainer(
+        _cfg(tmp_path / "warm", *reuse, "sac.critic_warmup=20", "collector.total_frames=0", "sac.terminal_share=0.25")
+    )
     actor0, critic0 = _params(warm.actor).clone(), _params(warm.loss.qvalue_network_params).clone()
     warm.run()
     assert warm.counters["critic_warmup"] == 20 and warm.counters["updates"] == 0
@@ -91,6 +93,11 @@ def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path)
         _params(warm.loss.qvalue_network_params), critic0
     )
     assert json.loads((tmp_path / "warm" / "critic_warmup.json").read_text())["updates"] == 20
+    # sac.terminal_share: a quarter of each SAC batch (warm-up's too) are the demos' terminal transitions
+    assert len(warm.replay.terminal_indices("demo")) > 0
+    batch = warm._sac_batch()
+    assert len(batch) == warm.cfg.sac.batch_size
+    assert int(batch["next", "terminated"].sum()) >= round(warm.cfg.sac.batch_size * 0.25)
     # sac.init_policy starts the actor from a policy file (a clone made before); another model's file is refused
     policy = tmp_path / "policy.pt"
     started = Trainer(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))
@@ -142,6 +149,8 @@ def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
         _cfg(tmp_path, "nonsense")
     with pytest.raises(ValueError, match=r"bc_stop_share must be in \[0, 1\), got 1.5"):
         _cfg(tmp_path, "sac.bc_stop_share=1.5")
+    with pytest.raises(ValueError, match=r"terminal_share must be in \[0, 1\), got 1.0"):
+        _cfg(tmp_path, "sac.terminal_share=1.0")
     with pytest.raises(ValueError, match="must be >= 0, got -1, "):
         _cfg(tmp_path, "sac.bc_weight=-1")
 
@@ -313,7 +322,7 @@ def test_the_cpu_and_paper_recipes_state_their_scales():
     # the predecessor's SAC: no cloning, no warm-up, its temperature and entropy target, reaching not bootstrapped
     s = paper.sac
     assert (s.bc_updates, s.bc_weight, s.bc_scale_weight, s.critic_warmup, s.init_policy) == (0, 0.0, 0.0, 0, None)
-    assert (s.alpha_init, s.target_entropy_per_dim, s.bootstrap_reach) == (1.0, -1.0, False)
+    assert (s.alpha_init, s.target_entropy_per_dim, s.bootstrap_reach, s.terminal_share) == (1.0, -1.0, False, 0.0)
     cpu = load_train_config(ROOT / "recipes" / "train" / "cpu.yaml")
     assert cpu.adapter.trained and cpu.eval.every_frames > 0 and cpu.demos.episodes > 0
     # its stated budget: ~53 KiB per transition at 512 IBS points, both buffers in RAM well under this machine's 24 GiB
