@@ -3,7 +3,8 @@
 The predecessor kept demonstrations in their own buffer (50k transitions) beside the env's (100k) and drew each batch
 from both in proportion to how full they are. `DemoSeededReplay` does that with two TorchRL
 `TensorDictReplayBuffer`s: `extend` writes to the env buffer, `extend_demos` to the demo buffer, and `sample(B)` draws
-round(B * n_demo / (n_demo + n_env)) transitions from the demos and the rest from the env buffer. `save` writes both
+round(B * n_demo / (n_demo + n_env)) transitions from the demos and the rest from the env buffer (`sample(B,
+terminal_share=f)` draws the share f of each part from that buffer's terminal transitions). `save` writes both
 (TorchRL's `dumps`) into a temporary folder that replaces the target in one rename; `load` reads them back.
 `transition_bytes` measures a transition so that a recipe can state its memory budget.
 
