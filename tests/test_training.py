@@ -168,6 +168,36 @@ def test_two_env_processes_collect_for_one_learner(tmp_path):
         _cfg(tmp_path, "collector.workers=3")
 
 
+def test_sigterm_to_the_whole_process_group_checkpoints_instead_of_hanging(tmp_path):
+    """`kill -- -PGID` (a scheduler's stop) reaches the async env worker too; the learner still finishes the batch
+    in hand, checkpoints and exits 0: the stop flag is read before the next batch is asked for."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    overrides = [o for o in QUICK if not o.startswith("collector.total_frames")]
+    cmd = [str(Path(sys.executable).parent / "crossgrasp"), "train", str(SMOKE), f"checkpoint.out={tmp_path}",
+           f"demos.store={STORE}", *overrides, "collector.total_frames=100000", "collector.sync=false",
+           "log.wandb=false"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 240
+        while not (tmp_path / "log" / "scalars" / "frames.csv").exists():  # collecting: a batch has been logged
+            assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+            assert time.monotonic() < deadline, "the run logged no batch in 240 s"
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGTERM)
+        rc = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert rc == 0, proc.stderr.read().decode()[-2000:]
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert 0 < state["counters"]["frames"] < 100000
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     reason="on the development machine (2 cores, sandboxed network) RayCollector's weight-sync rendezvous "
