@@ -129,6 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--policy", type=Path, required=True, help="a policy file (a training run's policy.pt)")
     ev.add_argument("--hand", required=True, help="the hand to drive (a name or a YAML)")
     ev.add_argument("--adapter", type=Path, default=None, help="its learned adapter checkpoint (default: Jacobian)")
+    ev.add_argument(
+        "--threads", type=int, default=1,
+        help="torch intra-op threads (1: a one-observation step gains nothing from more, and beside other work "
+        "2 threads ran 20x slower, OpenMP spinning)",
+    )  # fmt: skip
     ev.add_argument("--objects", default="ycb", help="the object set (default: the YCB test objects)")
     ev.add_argument("--object-limit", type=int, default=None, help="its first N objects")
     ev.add_argument("--poses", type=int, nargs="*", default=None, help="test pose indices 0..23 (default: all)")
@@ -413,10 +418,16 @@ def _train(args) -> int:
 def _evaluate(args) -> int:
     import json
 
+    import torch
+
     from crossgrasp.adaptation.checkpoint import CheckpointError
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.training.evaluate import evaluate_policy_file, json_safe
 
+    if args.threads < 1:
+        print(f"error: --threads must be >= 1, got {args.threads}")
+        return 2
+    torch.set_num_threads(args.threads)
     try:
         result = evaluate_policy_file(
             str(args.policy), args.hand, adapter=str(args.adapter) if args.adapter else None, objects=args.objects,

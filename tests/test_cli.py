@@ -116,3 +116,10 @@ def test_transfer_trains_an_adapter_resumes_and_refuses_the_wrong_hand(tmp_path,
 def test_transfer_unknown_recipe_fails_cleanly(tmp_path, capsys):
     assert main(["transfer", "--hand", "allegro", "--recipe", str(tmp_path / "nope.yaml")]) == 2
     assert "not found" in capsys.readouterr().out
+
+
+def test_evaluate_refuses_a_bad_thread_count_and_a_missing_policy(tmp_path, capsys):
+    assert main(["evaluate", "--policy", str(tmp_path / "p.pt"), "--hand", "shadow", "--threads", "0"]) == 2
+    assert "--threads must be >= 1, got 0" in capsys.readouterr().out
+    assert main(["evaluate", "--policy", str(tmp_path / "p.pt"), "--hand", "shadow"]) == 2
+    assert "no file at" in capsys.readouterr().out
