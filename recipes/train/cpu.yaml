@@ -30,14 +30,19 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bc_batch_size: 64        # this budget is ~1/6 of the paper's updates (SAC then trains the clone; BENCHMARKS.md);
                            # 3000 (run v2) left the cloning loss at 0.37, still falling
   bc_stop_weight: 1.0      # the stop's error as its own term (a plain mean over 37 coordinates never learnt to stop)
-  bc_weight: 0.5           # NOT the paper: cloning beside SAC (TD3+BC's alpha = 2), because SAC alone traded the
-                           # clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts)
+  bc_weight: 5.0           # NOT the paper: cloning beside SAC (TD3+BC's normalisation), because SAC alone traded
+                           # the clone away within 10k frames (run v2: 42 % -> 0 % stops, no lifts); 0.5 (runs
+                           # v3-v10) let the motion leave the demos (v10: 0 % stops at 5k frames), 5.0 kept it (v11)
+  terminal_share: 0.125    # NOT the paper: 1/8 of each SAC batch are terminal transitions (stops), which are ~0.5 %
+                           # of the replay: v4's critic scored stopping below going on where stopping had paid
+                           # (benchmarks/critic_probe.py; RESULTS.md "Runs v10-v11")
+  critic_warmup: 2000      # NOT the paper: critic-only updates on the demos before the first frame (~4 min)
   bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
                            # runs v1-v3 bootstrapped it, and SAC traded the clone's stops for touching on (v3: 79 -> 21 %)
   # init_policy: checkpoints/policy/shadow_cpu/policy.pt   # start from a clone already made (then bc_updates: 0)
-  # Tried and left off (RESULTS.md, "Runs v4-v9"): bc_scale_weight (fit the spread), critic_warmup, alpha_init,
+  # Tried and left off (RESULTS.md, "Runs v4-v9"): bc_scale_weight (fit the spread), alpha_init,
   # target_entropy_per_dim, a 10x slower actor: with them the held-out stops fell to 12-17 % by 10k frames (v8, v9)
-  # against 75 % without (v4).
+  # against 75 % without (v4). This file is run v11's configuration (v11 started from the v3 clone via init_policy).
 replay:
   env_capacity: 60000
   demo_capacity: 40000
