@@ -40,7 +40,7 @@ sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ..
   bootstrap_reach: false   # the predecessor's code: the reaching reward is not bootstrapped (crossgrasp.training.loss);
                            # runs v1-v3 bootstrapped it, and SAC traded the clone's stops for touching on (v3: 79 -> 21 %)
   # init_policy: checkpoints/policy/shadow_cpu/policy.pt   # start from a clone already made (then bc_updates: 0)
-  # Tried and left off (RESULTS.md, "Runs v4-v9"): bc_scale_weight (fit the spread), alpha_init,
+  # Tried and left off (RESULTS.md, "Runs v4-v8"): bc_scale_weight (fit the spread), alpha_init,
   # target_entropy_per_dim, a 10x slower actor: with them the held-out stops fell to 12-17 % by 10k frames (v8, v9)
   # against 75 % without (v4). This file is run v11's configuration (v11 started from the v3 clone via init_policy).
 replay:
