@@ -168,6 +168,44 @@ def test_two_env_processes_collect_for_one_learner(tmp_path):
         _cfg(tmp_path, "collector.workers=3")
 
 
+def _signal_self(learner_pid, through_factory, queue):
+    import os
+    import signal
+
+    from crossgrasp.training import env as env_module
+
+    if through_factory:
+        queue.put(env_module.make_worker_env(learner_pid, None, None, 0))
+    os.kill(os.getpid(), signal.SIGTERM)
+    queue.put("alive")
+
+
+def test_env_processes_leave_sigterm_to_the_learner(monkeypatch):
+    """An env process built by make_worker_env survives a SIGTERM (the learner stops it after its checkpoint);
+    the same process without it dies of the signal; in the learner's own process the factory changes nothing."""
+    import multiprocessing
+    import os
+    import signal
+
+    from crossgrasp.training import env as env_module
+
+    monkeypatch.setattr(env_module, "make_train_env", lambda *args, **kwargs: "env")  # forked children see it too
+    before = signal.getsignal(signal.SIGTERM)
+    assert env_module.make_worker_env(os.getpid(), None, None, 0) == "env"
+    assert signal.getsignal(signal.SIGTERM) is before
+    ctx = multiprocessing.get_context("fork")
+    for through_factory, exitcode, said in ((True, 0, ["env", "alive"]), (False, -signal.SIGTERM, [])):
+        queue = ctx.Queue()
+        proc = ctx.Process(target=_signal_self, args=(os.getpid(), through_factory, queue))
+        proc.start()
+        proc.join(30)
+        assert proc.exitcode == exitcode
+        got = []
+        while len(got) < len(said):
+            got.append(queue.get(timeout=5))
+        assert got == said and queue.empty()
+
+
 def test_sigterm_to_the_whole_process_group_checkpoints_instead_of_hanging(tmp_path):
     """`kill -- -PGID` (a scheduler's stop) reaches the async env worker too; the learner still finishes the batch
     in hand, checkpoints and exits 0: the stop flag is read before the next batch is asked for."""

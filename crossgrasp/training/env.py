@@ -43,3 +43,18 @@ def make_train_env(config: TrainConfig, objects, seed: int, adapter=None, split:
         config.hand, config.observation, objects, seed, adapter=adapter, split=split,
         max_steps=max_steps or config.collector.max_steps,
     )  # fmt: skip
+
+
+def make_worker_env(learner_pid: int, config: TrainConfig, objects, seed: int, adapter=None):
+    """`make_train_env` in a collector's env process, which leaves SIGTERM to the learner.
+
+    A scheduler stops a run with `kill -- -PGID`, which reaches the env processes too. Killed mid-batch, an env
+    process leaves the learner waiting on its queue; ignoring SIGTERM there lets the learner finish the batch in
+    hand, checkpoint and shut its collector down (a close message, then terminate / kill). Called in the learner's
+    own process (`learner_pid`), it changes nothing."""
+    import os
+    import signal
+
+    if os.getpid() != learner_pid:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return make_train_env(config, objects, seed, adapter)

@@ -30,6 +30,7 @@ import dataclasses
 import functools
 import json
 import logging
+import os
 import shutil
 import signal
 import threading
@@ -49,7 +50,7 @@ from crossgrasp.models.factory import action_bounds
 from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
-from crossgrasp.training.env import make_grasp_env, make_train_env
+from crossgrasp.training.env import make_grasp_env, make_train_env, make_worker_env
 from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
 from crossgrasp.training.policy import load_weights, model_config, read_policy, save_policy
 
@@ -197,9 +198,10 @@ class Trainer:
             return Collector(self.env, self.actor, auto_register_policy_transforms=False, **kwargs)
         # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same episodes
         base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
+        # local env processes leave a SIGTERM to the process group to the learner (make_worker_env)
+        make = make_train_env if c.backend == "ray" else functools.partial(make_worker_env, os.getpid())
         factories = [
-            functools.partial(make_train_env, self.cfg, self.objects, base + i, self.adapter_module)
-            for i in range(c.workers)
+            functools.partial(make, self.cfg, self.objects, base + i, self.adapter_module) for i in range(c.workers)
         ]
         if c.backend == "ray":
             try:
