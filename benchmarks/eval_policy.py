@@ -43,6 +43,11 @@ def main() -> None:
     ap.add_argument("--poses", type=int, nargs="*", default=[0, 3, 9, 14, 18, 23])
     ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--episode-seed", type=int, default=None,
+        help="seed each episode on its own (any subset then gives the records it has in the whole); "
+        "default: one random stream through a hand's episodes, as every result in RESULTS.md so far",
+    )  # fmt: skip
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     adapters = ROOT / "checkpoints" / "adapters"
@@ -52,6 +57,7 @@ def main() -> None:
         jobs.append({
             "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
             "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
+            "episode_seed": args.episode_seed,
         })  # fmt: skip
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.training.evaluate import json_safe

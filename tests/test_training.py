@@ -408,3 +408,35 @@ def test_a_stop_file_ends_the_run_after_a_checkpoint_and_resume_goes_on(tmp_path
     assert not (tmp_path / "STOP").exists()
     again = Trainer(_cfg(tmp_path, *QUICK))
     assert again.run(resume=True)["frames"] == 32 and len(again.replay.env) == 32
+
+
+def test_seeded_episodes_give_the_same_records_alone_as_after_others():
+    """With `episode_seed` an episode does not depend on the episodes run before it in the same env (the GraspEnv's,
+    torch's and the IBS resampling's streams restart per episode): the hand's targets step by step are the same
+    alone and after another episode; without it they are not."""
+    import numpy as np
+
+    from crossgrasp.adaptation.checkpoint import load_adapter as load
+    from crossgrasp.hands import load_hand
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.training.config import ObservationSettings
+    from crossgrasp.training.env import make_grasp_env
+    from crossgrasp.training.evaluate import evaluate_policy
+
+    policy = ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt"
+    spec = load_hand("allegro")
+    obs = ObservationSettings(**read_policy(policy)["observation"])
+
+    def targets(episodes, episode_seed):
+        env = make_grasp_env(spec, obs, load_object_set("smoke"), 3, adapter=load(ADAPTERS / "allegro.pt", spec),
+                             split="test", max_steps=4)  # fmt: skip
+        try:
+            actor = load_policy(policy, spec, example=env.reset())
+            res = evaluate_policy(actor, env, episodes, episode_seed=episode_seed,
+                                  frames=lambda w: np.concatenate([w.base_target[0], w.q_target]))  # fmt: skip
+        finally:
+            env.close()
+        return np.stack(res["records"][-1]["frames"])
+
+    assert np.array_equal(targets([3, 31], 5), targets([31], 5))
+    assert not np.allclose(targets([3, 31], None), targets([31], None))

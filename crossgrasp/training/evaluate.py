@@ -58,14 +58,42 @@ def summarize_episodes(records: list[dict]) -> dict:
     }
 
 
+def reseed_episode(env, seed: int, index: int) -> None:
+    """Seed every random stream a test episode draws from, from (`seed`, episode `index`): the GraspEnv's (start
+    pose, surface points, the stop draw), torch's, and each transform's that has a `reseed` (IBS resampling, depth
+    and contact-map point picking). The episode's outcome then no longer depends on the episodes run before it."""
+    state = int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+    env.base_env.rng = np.random.default_rng(state)
+    torch.manual_seed(state)
+    pending = [getattr(env, "transform", None)]
+    while pending:
+        t = pending.pop()
+        if t is None:
+            continue
+        pending.extend(getattr(t, "transforms", []))
+        if callable(getattr(t, "reseed", None)):
+            t.reseed(state)
+
+
 def evaluate_policy(
-    actor, env, episodes: Sequence[int], *, progress: bool = False, desc: str = "eval", frames=None
+    actor,
+    env,
+    episodes: Sequence[int],
+    *,
+    progress: bool = False,
+    desc: str = "eval",
+    frames=None,
+    episode_seed: int | None = None,
 ) -> dict:
     """Run `actor` deterministically on the test episodes `episodes` of `env` (a TransformedEnv over a
     `GraspEnv(split="test")`); returns `summarize_episodes` plus the per-episode records under "records".
 
     `frames`: a function of the `GraspWorld` returning an image (e.g. `crossgrasp.viz.episode.follow_object`); each
-    record then holds the episode's frames under "frames" (one per step, after the step)."""
+    record then holds the episode's frames under "frames" (one per step, after the step).
+
+    `episode_seed`: `reseed_episode` before each episode, so that a split evaluated in chunks gives the same records
+    as the split evaluated whole. None (the default, and every evaluation in RESULTS.md so far): one stream runs
+    through the episodes, and an episode's figures depend on those before it."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
     from tqdm.auto import tqdm
 
@@ -76,6 +104,8 @@ def evaluate_policy(
     bar = tqdm(list(episodes), desc=desc, unit="episode", disable=not progress)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for index in bar:
+            if episode_seed is not None:
+                reseed_episode(env, episode_seed, index)
             base.set_test_episode(index)
             shots: list = []
             callback = None if frames is None else (lambda e, _td, shots=shots: shots.append(frames(e.base_env.world)))
@@ -112,12 +142,14 @@ def evaluate_policy_file(
     progress: bool = False,
     gif: str | None = None,
     episodes_of: Sequence[int] | None = None,
+    episode_seed: int | None = None,
 ) -> dict:
     """A policy file (`crossgrasp.training.policy`) on the fixed test episodes of `objects` with `hand`, through
     `adapter` (a learned adapter checkpoint; None: the Jacobian adapter), with the observation settings the policy was
     trained with. Returns `evaluate_policy`'s result with what was evaluated. `gif`: write the first successful
     episode (else the first) there as an animated GIF (frames from a camera following the object). `episodes_of`:
-    only these object indices of the (limited) set."""
+    only these object indices of the (limited) set. `episode_seed`: each episode seeded on its own
+    (`reseed_episode`), so that any subset of episodes gives the records it has in the whole."""
     from crossgrasp.adaptation.checkpoint import load_adapter
     from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
@@ -141,8 +173,9 @@ def evaluate_policy_file(
         from crossgrasp.viz.episode import follow_object, save_gif
 
         result = evaluate_policy(
-            actor, env, episodes, progress=progress, desc=f"eval {spec.name}", frames=follow_object if gif else None
-        )
+            actor, env, episodes, progress=progress, desc=f"eval {spec.name}", frames=follow_object if gif else None,
+            episode_seed=episode_seed,
+        )  # fmt: skip
     finally:
         env.close()
     if gif:
@@ -157,6 +190,6 @@ def evaluate_policy_file(
     return {
         "policy": str(policy), "hand": spec.name, "adapter": adapter or "jacobian", "objects": objects,
         "object_limit": object_limit, "poses": None if poses is None else list(poses), "max_steps": max_steps,
-        "seed": seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
+        "seed": seed, "episode_seed": episode_seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
         "policy_code": meta.get("code"), **result,
     }  # fmt: skip

@@ -51,6 +51,10 @@ class DepthSceneTransform(Transform):
         self.num_points, self.object_share = num_points, object_share
         self.rng = np.random.default_rng(seed)
 
+    def reseed(self, seed: int) -> None:
+        """Restart the point picking's random stream (`crossgrasp.training.evaluate.reseed_episode`)."""
+        self.rng = np.random.default_rng(seed)
+
     def _pick(self, n_obj: int, n_tab: int) -> tuple[np.ndarray, np.ndarray]:
         """Indices into the object and table pixel lists, num_points in all."""
         n = self.num_points

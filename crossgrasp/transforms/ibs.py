@@ -117,6 +117,12 @@ class IBSTransform(_PointFeatureTransform):
         self.near_distance, self.min_inside, self.seed = near_distance, min_inside, seed
         self._samplers: list[IBSSampler] = []
 
+    def reseed(self, seed: int) -> None:
+        """Restart every batch item's resampling stream from `seed` (`crossgrasp.training.evaluate.reseed_episode`)."""
+        self.seed = seed
+        for i, sampler in enumerate(self._samplers):
+            sampler.rng = np.random.default_rng(seed + i)
+
     def _sampler(self, i: int) -> IBSSampler:
         while len(self._samplers) <= i:  # one per batch item, so each keeps its own scene tree
             self._samplers.append(IBSSampler(self.config, seed=self.seed + len(self._samplers)))
@@ -199,6 +205,10 @@ class ContactMapTransform(_PointFeatureTransform):
             raise ValueError(f"num_points must be >= 1, got {num_points}")
         super().__init__(_components(hand), num_points, unit_vectors, [out_key, f"{out_key}_valid"])
         self.mode = mode
+        self.rng = np.random.default_rng(seed)
+
+    def reseed(self, seed: int) -> None:
+        """Restart the point picking's random stream (`crossgrasp.training.evaluate.reseed_episode`)."""
         self.rng = np.random.default_rng(seed)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
