@@ -6,7 +6,8 @@
 Shadow drives through the adapter co-trained with the policy (`adapter.pt` beside the policy file); every other hand
 through its transfer adapter (`checkpoints/adapters/<hand>.pt`, trained with the policy frozen: `crossgrasp
 transfer`). Each hand runs the deterministic policy once on every (object, pose) of the first `--objects` YCB test
-objects x `--poses` of the 24 fixed test poses; hands run in `--workers` processes. Prints a markdown table beside the
+objects x `--poses` of the 24 fixed test poses; hands (or `--chunk` objects of a hand: needs `--episode-seed`; `--resume`
+keeps the finished chunks of `--out`) run in `--workers` processes. Prints a markdown table beside the
 paper's "Ours" row of Table 1 (../shared/PAPER_FACTS.md section 9).
 """
 
@@ -48,34 +49,79 @@ def main() -> None:
         help="seed each episode on its own (any subset then gives the records it has in the whole); "
         "default: one random stream through a hand's episodes, as every result in RESULTS.md so far",
     )  # fmt: skip
+    ap.add_argument(
+        "--chunk", type=int, default=0,
+        help="objects per job (0: a hand's objects in one job); chunks are written as they finish and need "
+        "--episode-seed, so that they add up to the whole",
+    )  # fmt: skip
+    ap.add_argument("--resume", action="store_true", help="keep the finished chunks of --out, run the rest")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
+    if args.chunk < 0:
+        ap.error(f"--chunk must be >= 0, got {args.chunk}")
+    if args.chunk and args.episode_seed is None:
+        ap.error("--chunk needs --episode-seed: unseeded episodes depend on the ones run before them")
+    if args.resume and args.out is None:
+        ap.error("--resume needs --out (the file whose finished chunks are kept)")
     adapters = ROOT / "checkpoints" / "adapters"
+    step = args.chunk or args.objects
+    spans = [(a, min(a + step, args.objects)) for a in range(0, args.objects, step)]
+    same = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk")
+    settings = {k: str(args.policy) if k == "policy" else getattr(args, k) for k in same}
+    chunks: dict[str, dict] = {}
+    if args.resume and args.out.exists():
+        try:
+            old = json.loads(args.out.read_text())
+            kept = {k: old["args"][k] for k in same}
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise SystemExit(f"--resume: {args.out} is not an eval_policy.py result with chunks ({exc})") from exc
+        if kept != settings:
+            raise SystemExit(f"--resume: {args.out} was made with {kept}, not {settings}: use another --out")
+        chunks = old.get("chunks", {})
     jobs = []
     for hand in args.hands:
         adapter = args.policy.parent / "adapter.pt" if hand == "shadow" else adapters / f"{hand}.pt"
-        jobs.append({
-            "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
-            "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
-            "episode_seed": args.episode_seed,
-        })  # fmt: skip
+        for a, b in spans:
+            if f"{a}-{b}" in chunks.get(hand, {}):
+                continue
+            jobs.append({
+                "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
+                "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
+                "episode_seed": args.episode_seed, "episodes_of": list(range(a, b)),
+            })  # fmt: skip
     from crossgrasp.objects.cache import atomic_write_bytes
-    from crossgrasp.training.evaluate import json_safe
-
-    def write(done: dict) -> None:  # after every hand, atomically: a long run stopped halfway keeps its finished hands
-        if args.out is None:
-            return
-        ordered = [done[h] for h in args.hands if h in done]
-        data = {"args": vars(args) | {"policy": str(args.policy), "out": str(args.out)}, "results": ordered}
-        atomic_write_bytes(args.out, json.dumps(json_safe(data), indent=1).encode())
+    from crossgrasp.training.evaluate import json_safe, summarize_episodes
 
     done: dict = {}
+
+    def merge(hand: str) -> None:  # a hand's result once all its chunks are in: records in object order
+        parts = chunks.get(hand, {})
+        if all(f"{a}-{b}" in parts for a, b in spans):
+            ordered = [parts[f"{a}-{b}"] for a, b in spans]
+            records = [r for part in ordered for r in part["records"]]
+            done[hand] = ordered[0] | summarize_episodes(records) | {"records": records, "episodes_of": None}
+
+    def write() -> None:  # after every chunk, atomically: a run stopped halfway keeps what it finished
+        if args.out is None:
+            return
+        data = {
+            "args": vars(args) | {"policy": str(args.policy), "out": str(args.out)},
+            "results": [done[h] for h in args.hands if h in done],
+            "chunks": chunks,
+        }
+        atomic_write_bytes(args.out, json.dumps(json_safe(data), indent=1).encode())
+
+    for hand in args.hands:
+        merge(hand)
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
-        for future in as_completed([pool.submit(_one, job) for job in jobs]):
-            r = future.result()
-            done[r["hand"]] = r
-            print(f"{r['hand']}: success {100 * r['success_rate']:.1f} % of {r['episodes']}", flush=True)
-            write(done)
+        futures = {pool.submit(_one, job): job for job in jobs}
+        for future in as_completed(futures):
+            r, of = future.result(), futures[future]["episodes_of"]
+            span = f"{of[0]}-{of[-1] + 1}"
+            chunks.setdefault(r["hand"], {})[span] = r
+            merge(r["hand"])
+            print(f"{r['hand']} objects {span}: success {100 * r['success_rate']:.1f} % of {r['episodes']}", flush=True)
+            write()
     results = [done[h] for h in args.hands]
     print(f"policy {args.policy}: {results[0]['policy_counters']}")
     print(f"YCB: first {args.objects} objects x poses {args.poses} = {results[0]['episodes']} episodes per hand")

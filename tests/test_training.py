@@ -440,3 +440,34 @@ def test_seeded_episodes_give_the_same_records_alone_as_after_others():
 
     assert np.array_equal(targets([3, 31], 5), targets([31], 5))
     assert not np.allclose(targets([3, 31], None), targets([31], None))
+
+
+def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
+    """benchmarks/eval_policy.py: seeded, one object per chunk, stopped after a chunk and resumed, gives the
+    records of the whole run; a chunked run without a seed, or a resume with other settings, is refused."""
+    import json
+    import subprocess
+    import sys
+
+    script = [sys.executable, str(ROOT / "benchmarks" / "eval_policy.py"), "--hands", "allegro", "--poses", "0",
+              "--max-steps", "3", "--workers", "1", "--episode-seed", "4"]  # fmt: skip
+
+    def run(*extra):
+        return subprocess.run([*script, *extra], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+    whole, part = tmp_path / "whole.json", tmp_path / "part.json"
+    assert run("--objects", "2", "--out", str(whole)).returncode == 0
+    assert run("--objects", "2", "--chunk", "1", "--out", str(part)).returncode == 0
+    data = json.loads(part.read_text())
+    assert sorted(data["chunks"]["allegro"]) == ["0-1", "1-2"]
+    del data["chunks"]["allegro"]["1-2"]  # as if stopped after the first chunk
+    data["results"] = []
+    part.write_text(json.dumps(data))
+    resumed = run("--objects", "2", "--chunk", "1", "--resume", "--out", str(part))
+    assert resumed.returncode == 0 and "objects 0-1" not in resumed.stdout and "objects 1-2" in resumed.stdout
+    a, b = (json.loads(p.read_text())["results"][0] for p in (whole, part))
+    assert a["episodes"] == b["episodes"] == 2 and a["records"] == b["records"]
+    refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
+    assert refused.returncode != 0 and "was made with" in refused.stderr
+    unseeded = subprocess.run([*script[:-2], "--objects", "2", "--chunk", "1"], capture_output=True, text=True)
+    assert unseeded.returncode == 2 and "--chunk needs --episode-seed" in unseeded.stderr
