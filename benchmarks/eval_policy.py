@@ -65,7 +65,10 @@ def main() -> None:
         ap.error("--resume needs --out (the file whose finished chunks are kept)")
     adapters = ROOT / "checkpoints" / "adapters"
     step = args.chunk or args.objects
-    spans = [(a, min(a + step, args.objects)) for a in range(0, args.objects, step)]
+    spans = {
+        f"{a}-{min(a + step, args.objects)}": range(a, min(a + step, args.objects))
+        for a in range(0, args.objects, step)
+    }
     same = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk")
     settings = {k: str(args.policy) if k == "policy" else getattr(args, k) for k in same}
     chunks: dict[str, dict] = {}
@@ -81,14 +84,14 @@ def main() -> None:
     jobs = []
     for hand in args.hands:
         adapter = args.policy.parent / "adapter.pt" if hand == "shadow" else adapters / f"{hand}.pt"
-        for a, b in spans:
-            if f"{a}-{b}" in chunks.get(hand, {}):
+        for span, objs in spans.items():
+            if span in chunks.get(hand, {}):
                 continue
-            jobs.append({
+            jobs.append((span, {
                 "policy": str(args.policy), "hand": hand, "adapter": str(adapter) if adapter.exists() else None,
                 "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
-                "episode_seed": args.episode_seed, "episodes_of": list(range(a, b)),
-            })  # fmt: skip
+                "episode_seed": args.episode_seed, "episodes_of": list(objs),
+            }))  # fmt: skip
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.training.evaluate import json_safe, summarize_episodes
 
@@ -96,8 +99,8 @@ def main() -> None:
 
     def merge(hand: str) -> None:  # a hand's result once all its chunks are in: records in object order
         parts = chunks.get(hand, {})
-        if all(f"{a}-{b}" in parts for a, b in spans):
-            ordered = [parts[f"{a}-{b}"] for a, b in spans]
+        if all(span in parts for span in spans):
+            ordered = [parts[span] for span in spans]
             records = [r for part in ordered for r in part["records"]]
             done[hand] = ordered[0] | summarize_episodes(records) | {"records": records, "episodes_of": None}
 
@@ -114,10 +117,9 @@ def main() -> None:
     for hand in args.hands:
         merge(hand)
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(_one, job): job for job in jobs}
+        futures = {pool.submit(_one, job): span for span, job in jobs}
         for future in as_completed(futures):
-            r, of = future.result(), futures[future]["episodes_of"]
-            span = f"{of[0]}-{of[-1] + 1}"
+            r, span = future.result(), futures[future]
             chunks.setdefault(r["hand"], {})[span] = r
             merge(r["hand"])
             print(f"{r['hand']} objects {span}: success {100 * r['success_rate']:.1f} % of {r['episodes']}", flush=True)
