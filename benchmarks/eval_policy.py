@@ -8,7 +8,8 @@ through its transfer adapter (`checkpoints/adapters/<hand>.pt`, trained with the
 transfer`). Each hand runs the deterministic policy once on every (object, pose) of the first `--objects` YCB test
 objects x `--poses` of the 24 fixed test poses; hands (or `--chunk` objects of a hand: needs `--episode-seed`; `--resume`
 keeps the finished chunks of `--out`) run in `--workers` processes. Prints a markdown table beside the
-paper's "Ours" row of Table 1 (../shared/PAPER_FACTS.md section 9).
+paper's "Ours" row of Table 1 (../shared/PAPER_FACTS.md section 9); `--report` prints it for the finished chunks of
+`--out` without running anything (same settings), `--plot PNG` adds a per-object heat map.
 """
 
 from __future__ import annotations
@@ -56,13 +57,17 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument("--resume", action="store_true", help="keep the finished chunks of --out, run the rest")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--report", action="store_true", help="run nothing: print the table of --out's finished chunks")
+    ap.add_argument("--plot", type=Path, default=None, help="also write a per-object success heat map (PNG)")
     args = ap.parse_args()
     if args.chunk < 0:
         ap.error(f"--chunk must be >= 0, got {args.chunk}")
     if args.chunk and args.episode_seed is None:
         ap.error("--chunk needs --episode-seed: unseeded episodes depend on the ones run before them")
-    if args.resume and args.out is None:
-        ap.error("--resume needs --out (the file whose finished chunks are kept)")
+    if (args.resume or args.report) and args.out is None:
+        ap.error("--resume and --report need --out (the file whose finished chunks are kept)")
+    if args.report and not args.out.exists():
+        ap.error(f"--report: {args.out} does not exist")
     adapters = ROOT / "checkpoints" / "adapters"
     step = args.chunk or args.objects
     spans = {
@@ -72,7 +77,7 @@ def main() -> None:
     same = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk")
     settings = {k: str(args.policy) if k == "policy" else getattr(args, k) for k in same}
     chunks: dict[str, dict] = {}
-    if args.resume and args.out.exists():
+    if (args.resume or args.report) and args.out.exists():
         try:
             old = json.loads(args.out.read_text())
             kept = {k: old["args"][k] for k in same}
@@ -81,6 +86,9 @@ def main() -> None:
         if kept != settings:
             raise SystemExit(f"--resume: {args.out} was made with {kept}, not {settings}: use another --out")
         chunks = old.get("chunks", {})
+    if args.report:
+        report(args, chunks, spans)
+        return
     jobs = []
     for hand in args.hands:
         adapter = args.policy.parent / "adapter.pt" if hand == "shadow" else adapters / f"{hand}.pt"
@@ -124,20 +132,45 @@ def main() -> None:
             merge(r["hand"])
             print(f"{r['hand']} objects {span}: success {100 * r['success_rate']:.1f} % of {r['episodes']}", flush=True)
             write()
-    results = [done[h] for h in args.hands]
-    print(f"policy {args.policy}: {results[0]['policy_counters']}")
-    print(f"YCB: first {args.objects} objects x poses {args.poses} = {results[0]['episodes']} episodes per hand")
-    print("| hand | adapter | success | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in results:
-        sr, q1 = PAPER.get(r["hand"], (float("nan"), float("nan")))
-        adapter = Path(r["adapter"])
+    report(args, chunks, spans)
+
+
+def report(args, chunks: dict, spans: dict) -> None:
+    """The markdown table of every hand with finished chunks (a hand not finished is marked with the objects it
+    has), and the per-object heat map when `--plot` is given."""
+    from crossgrasp.training.evaluate import summarize_episodes
+
+    records = {
+        h: [r for span in spans if span in chunks.get(h, {}) for r in chunks[h][span]["records"]]
+        for h in args.hands
+        if chunks.get(h)
+    }
+    if not records:
+        raise SystemExit(f"no finished chunks for hands {args.hands}")
+    some = next(iter(chunks[next(iter(records))].values()))
+    print(f"policy {args.policy}: {some['policy_counters']}")
+    print(
+        f"YCB: first {args.objects} objects x poses {args.poses} = {args.objects * len(args.poses)} episodes per hand"
+    )
+    print("| hand | adapter | objects | success | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for hand, recs in records.items():
+        r = summarize_episodes(recs)
+        sr, q1 = PAPER.get(hand, (float("nan"), float("nan")))
+        adapter = Path(next(iter(chunks[hand].values()))["adapter"] or "none")
         adapter = adapter.relative_to(ROOT) if adapter.is_relative_to(ROOT) else adapter
+        n_obj = len({x["object"] for x in recs})
         q = "-" if r["mean_q1"] != r["mean_q1"] else f"{r['mean_q1']:.3f}"
         print(
-            f"| {r['hand']} | {adapter} | {100 * r['success_rate']:.1f} % | {q} | {100 * r['stop_rate']:.0f} % | "
+            f"| {hand} | {adapter} | {n_obj} of {args.objects} | {100 * r['success_rate']:.1f} % "
+            f"({sum(x['success'] for x in recs)} / {r['episodes']}) | {q} | {100 * r['stop_rate']:.0f} % | "
             f"{r['mean_steps']:.0f} | {sr} % | {q1} |"
         )
+    if args.plot is not None:
+        from crossgrasp.viz.curves import plot_success_by_object
+
+        title = f"{Path(args.policy).name}: YCB test objects x {len(args.poses)} poses (successes per cell)"
+        print(f"wrote {plot_success_by_object(records, args.plot, title=title)}")
 
 
 if __name__ == "__main__":

@@ -467,7 +467,34 @@ def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
     assert resumed.returncode == 0 and "objects 0-1" not in resumed.stdout and "objects 1-2" in resumed.stdout
     a, b = (json.loads(p.read_text())["results"][0] for p in (whole, part))
     assert a["episodes"] == b["episodes"] == 2 and a["records"] == b["records"]
+    # --report runs nothing: it tables the finished chunks of --out (a hand with a chunk missing shows what it has)
+    part.write_text(json.dumps(data))  # the first chunk only, as before the resume
+    png = tmp_path / "grid.png"
+    shown = run("--objects", "2", "--chunk", "1", "--report", "--out", str(part), "--plot", str(png))
+    assert shown.returncode == 0 and "objects 1-2" not in shown.stdout, shown.stderr
+    assert "| allegro | checkpoints/adapters/allegro.pt | 1 of 2 |" in shown.stdout and png.exists()
+    missing = run("--objects", "2", "--report", "--out", str(tmp_path / "none.json"))
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
     refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
     assert refused.returncode != 0 and "was made with" in refused.stderr
     unseeded = subprocess.run([*script[:-2], "--objects", "2", "--chunk", "1"], capture_output=True, text=True)
     assert unseeded.returncode == 2 and "--chunk needs --episode-seed" in unseeded.stderr
+
+
+def test_success_grid_counts_each_hands_episodes_per_object(tmp_path):
+    """The per-object heat map's numbers: successes and episodes per (object, hand), objects in first-seen order, an
+    object a hand has not run counted as 0 episodes (drawn grey); no records at all is refused."""
+    from PIL import Image
+
+    from crossgrasp.viz.curves import plot_success_by_object, success_grid
+
+    def rec(obj, ok):
+        return {"object": obj, "success": ok}
+
+    records = {"shadow": [rec("mug", True), rec("mug", False), rec("can", True)], "mano": [rec("can", False)]}
+    objects, hands, wins, runs = success_grid(records)
+    assert objects == ["mug", "can"] and hands == ["shadow", "mano"]
+    assert wins.tolist() == [[1, 0], [1, 0]] and runs.tolist() == [[2, 0], [1, 1]]
+    assert Image.open(plot_success_by_object(records, tmp_path / "grid.png")).format == "PNG"
+    with pytest.raises(ValueError, match="no evaluation records"):
+        plot_success_by_object({"shadow": []}, tmp_path / "empty.png")

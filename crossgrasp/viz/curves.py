@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_learning_curve", "plot_run_comparison", "read_scalar"]
+__all__ = ["plot_learning_curve", "plot_run_comparison", "plot_success_by_object", "read_scalar"]
 
 
 def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -125,4 +125,43 @@ def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list
         ax.grid(alpha=0.3)
     ax_sr.legend(fontsize=8)
     ax_sr.set_title("deterministic policy on each run's held-out episodes")
+    return _save(fig, out)
+
+
+def success_grid(records: dict[str, list[dict]]) -> tuple[list[str], list[str], np.ndarray, np.ndarray]:
+    """(objects in first-seen order, hands, successes [object, hand], episodes [object, hand]) of evaluation
+    records ({hand: [{"object", "success", ...}, ...]}); an object a hand has not run has 0 episodes there."""
+    hands = list(records)
+    objects = list(dict.fromkeys(r["object"] for h in hands for r in records[h]))
+    row = {o: i for i, o in enumerate(objects)}
+    wins = np.zeros((len(objects), len(hands)), dtype=int)
+    runs = np.zeros_like(wins)
+    for j, hand in enumerate(hands):
+        for r in records[hand]:
+            runs[row[r["object"]], j] += 1
+            wins[row[r["object"]], j] += bool(r["success"])
+    return objects, hands, wins, runs
+
+
+def plot_success_by_object(records: dict[str, list[dict]], out: str | Path, *, title: str | None = None) -> Path:
+    """A PNG heat map: one row per object, one column per hand, coloured by the share of that object's episodes
+    (poses) the hand lifted, with the count written in; cells a hand has not run yet are grey."""
+    plt = _pyplot()
+    objects, hands, wins, runs = success_grid(records)
+    if not objects:
+        raise ValueError("no evaluation records to plot")
+    share = np.ma.masked_where(runs == 0, wins / np.maximum(runs, 1))
+    fig, ax = plt.subplots(figsize=(1.1 * len(hands) + 3.2, 0.17 * len(objects) + 1.6))
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
+    im = ax.imshow(share, cmap=cmap, vmin=0, vmax=1, aspect="auto", interpolation="nearest")
+    for i, j in zip(*np.nonzero(runs), strict=True):
+        ax.text(j, i, str(wins[i, j]), ha="center", va="center", fontsize=5.5,
+                color="black" if share[i, j] > 0.5 else "white")  # fmt: skip
+    totals = [f"{h}\n{100 * wins[:, j].sum() / max(runs[:, j].sum(), 1):.1f} % of {runs[:, j].sum()}" for j, h in
+              enumerate(hands)]  # fmt: skip
+    ax.set_xticks(range(len(hands)), totals, fontsize=7)
+    ax.xaxis.tick_top()
+    ax.set_yticks(range(len(objects)), objects, fontsize=5.5)
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="share of the object's episodes lifted")
+    ax.set_title(title or "lift-test successes per object (count in each cell)", fontsize=8, pad=24)
     return _save(fig, out)
