@@ -138,7 +138,7 @@ def main() -> None:
 def report(args, chunks: dict, spans: dict) -> None:
     """The markdown table of every hand with finished chunks (a hand not finished is marked with the objects it
     has), and the per-object heat map when `--plot` is given."""
-    from crossgrasp.training.evaluate import summarize_episodes
+    from crossgrasp.training.evaluate import success_interval, summarize_episodes
 
     records = {
         h: [r for span in spans if span in chunks.get(h, {}) for r in chunks[h][span]["records"]]
@@ -152,7 +152,9 @@ def report(args, chunks: dict, spans: dict) -> None:
     print(
         f"YCB: first {args.objects} objects x poses {args.poses} = {args.objects * len(args.poses)} episodes per hand"
     )
-    print("| hand | adapter | objects | success | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |")
+    print(
+        "| hand | adapter | objects | success (episodes; Wilson interval) | mean Q1 (successes) | stopped | mean steps | paper SR | paper Q1 |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for hand, recs in records.items():
         r = summarize_episodes(recs)
@@ -160,10 +162,12 @@ def report(args, chunks: dict, spans: dict) -> None:
         adapter = Path(next(iter(chunks[hand].values()))["adapter"] or "none")
         adapter = adapter.relative_to(ROOT) if adapter.is_relative_to(ROOT) else adapter
         n_obj = len({x["object"] for x in recs})
+        wins = sum(x["success"] for x in recs)
+        lo, hi = success_interval(wins, r["episodes"])
         q = "-" if r["mean_q1"] != r["mean_q1"] else f"{r['mean_q1']:.3f}"
         print(
             f"| {hand} | {adapter} | {n_obj} of {args.objects} | {100 * r['success_rate']:.1f} % "
-            f"({sum(x['success'] for x in recs)} / {r['episodes']}) | {q} | {100 * r['stop_rate']:.0f} % | "
+            f"({wins} / {r['episodes']}; 95 % CI {100 * lo:.1f}-{100 * hi:.1f}) | {q} | {100 * r['stop_rate']:.0f} % | "
             f"{r['mean_steps']:.0f} | {sr} % | {q1} |"
         )
     if args.plot is not None:

@@ -498,3 +498,17 @@ def test_success_grid_counts_each_hands_episodes_per_object(tmp_path):
     assert Image.open(plot_success_by_object(records, tmp_path / "grid.png")).format == "PNG"
     with pytest.raises(ValueError, match="no evaluation records"):
         plot_success_by_object({"shadow": []}, tmp_path / "empty.png")
+
+
+def test_success_interval_is_wilsons():
+    """Wilson's 95 % interval: the textbook values for 0 / 10 and 5 / 10, narrower with more episodes, clipped to
+    [0, 1], bad counts refused."""
+    from crossgrasp.training.evaluate import success_interval
+
+    assert success_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert success_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    lo, hi = success_interval(50, 100)
+    assert 0.2366 < lo < 0.5 < hi < 0.7634
+    assert success_interval(10, 10)[1] == 1.0
+    with pytest.raises(ValueError, match="successes <= episodes"):
+        success_interval(3, 2)

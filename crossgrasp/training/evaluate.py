@@ -19,7 +19,14 @@ import torch
 
 from crossgrasp import keys
 
-__all__ = ["evaluate_policy", "evaluate_policy_file", "json_safe", "summarize_episodes", "test_episodes"]
+__all__ = [
+    "evaluate_policy",
+    "evaluate_policy_file",
+    "json_safe",
+    "success_interval",
+    "summarize_episodes",
+    "test_episodes",
+]  # fmt: skip
 
 
 def test_episodes(num_objects: int, poses: Sequence[int] | None = None) -> list[int]:
@@ -56,6 +63,17 @@ def summarize_episodes(records: list[dict]) -> dict:
         "mean_steps": float(np.mean([r["steps"] for r in records])) if n else float("nan"),
         "lost": sum(r["lost"] for r in records),
     }
+
+
+def success_interval(successes: int, episodes: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate (95 % for the default z): what `successes` of `episodes` lift tests
+    say about the rate, e.g. (0.0, 0.278) for 0 of 10 and (0.145, 0.201) for 120 of 700."""
+    if episodes <= 0 or not 0 <= successes <= episodes:
+        raise ValueError(f"need 0 <= successes <= episodes and episodes > 0, got {successes} of {episodes}")
+    p, n = successes / episodes, episodes
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, float(centre - half)), min(1.0, float(centre + half))
 
 
 def reseed_episode(env, seed: int, index: int) -> None:

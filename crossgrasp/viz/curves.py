@@ -153,15 +153,16 @@ def plot_success_by_object(records: dict[str, list[dict]], out: str | Path, *, t
     share = np.ma.masked_where(runs == 0, wins / np.maximum(runs, 1))
     fig, ax = plt.subplots(figsize=(1.1 * len(hands) + 3.2, 0.17 * len(objects) + 1.6))
     cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
-    im = ax.imshow(share, cmap=cmap, vmin=0, vmax=1, aspect="auto", interpolation="nearest")
+    top = max(0.1, float(share.max()))  # the colour scale spans the rates seen, not 0-100 %
+    im = ax.imshow(share, cmap=cmap, vmin=0, vmax=top, aspect="auto", interpolation="nearest")
     for i, j in zip(*np.nonzero(runs), strict=True):
         ax.text(j, i, str(wins[i, j]), ha="center", va="center", fontsize=5.5,
-                color="black" if share[i, j] > 0.5 else "white")  # fmt: skip
+                color="black" if share[i, j] > top / 2 else "white")  # fmt: skip
     totals = [f"{h}\n{100 * wins[:, j].sum() / max(runs[:, j].sum(), 1):.1f} % of {runs[:, j].sum()}" for j, h in
               enumerate(hands)]  # fmt: skip
     ax.set_xticks(range(len(hands)), totals, fontsize=7)
     ax.xaxis.tick_top()
     ax.set_yticks(range(len(objects)), objects, fontsize=5.5)
-    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="share of the object's episodes lifted")
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="share of poses lifted")
     ax.set_title(title or "lift-test successes per object (count in each cell)", fontsize=8, pad=24)
     return _save(fig, out)
