@@ -37,6 +37,21 @@ def _one(job: dict) -> dict:
     return evaluate_policy_file(**job)
 
 
+def refuse_other_files(kept: dict, policy: Path, adapter: Path | None) -> None:
+    """Exit when a kept chunk was run with a policy or adapter file other than the one there now (chunks from before
+    the hashes were recorded are not checked)."""
+    from crossgrasp.provenance import file_sha256
+
+    now = {"policy_sha256": file_sha256(policy), "adapter_sha256": file_sha256(adapter) if adapter else None}
+    for span, chunk in kept.items():
+        for key, value in now.items():
+            if key in chunk and chunk[key] != value:
+                raise SystemExit(
+                    f"--resume: chunk {chunk['hand']} {span} was run with {key} {chunk[key]}, the file now has {value}: "
+                    "the finished chunks measured another policy or adapter; use another --out"
+                )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", type=Path, default=ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt")
@@ -92,6 +107,7 @@ def main() -> None:
     jobs = []
     for hand in args.hands:
         adapter = args.policy.parent / "adapter.pt" if hand == "shadow" else adapters / f"{hand}.pt"
+        refuse_other_files(chunks.get(hand, {}), args.policy, adapter if adapter.exists() else None)
         for span, objs in spans.items():
             if span in chunks.get(hand, {}):
                 continue
@@ -149,6 +165,8 @@ def report(args, chunks: dict, spans: dict) -> None:
         raise SystemExit(f"no finished chunks for hands {args.hands}")
     some = next(iter(chunks[next(iter(records))].values()))
     print(f"policy {args.policy}: {some['policy_counters']}")
+    codes = sorted({c.get("eval_code") or "unrecorded" for h in records for c in chunks[h].values()})
+    print(f"evaluated at: {', '.join(codes)}")
     print(
         f"YCB: first {args.objects} objects x poses {args.poses} = {args.objects * len(args.poses)} episodes per hand"
     )

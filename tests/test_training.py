@@ -477,6 +477,11 @@ def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
     assert missing.returncode == 2 and "does not exist" in missing.stderr
     refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
     assert refused.returncode != 0 and "was made with" in refused.stderr
+    assert data["chunks"]["allegro"]["0-1"]["eval_code"] and "evaluated at: " in shown.stdout
+    data["chunks"]["allegro"]["0-1"]["adapter_sha256"] = "0" * 64  # as if the adapter were retrained since
+    part.write_text(json.dumps(data))
+    other = run("--objects", "2", "--chunk", "1", "--resume", "--out", str(part))
+    assert other.returncode != 0 and "measured another policy or adapter" in other.stderr
     unseeded = subprocess.run([*script[:-2], "--objects", "2", "--chunk", "1"], capture_output=True, text=True)
     assert unseeded.returncode == 2 and "--chunk needs --episode-seed" in unseeded.stderr
 

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from crossgrasp.provenance import file_sha256
+
 __all__ = [
     "CACHE_VERSION",
     "CorruptCacheEntry",
@@ -170,14 +172,6 @@ def load_or_build_npz(
     return arrays
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _verify_dir(path: Path) -> dict[str, Any]:
     try:
         manifest = json.loads((path / _MANIFEST).read_text())
@@ -190,7 +184,7 @@ def _verify_dir(path: Path) -> dict[str, Any]:
         f = path / name
         if not f.is_file():
             raise CorruptCacheEntry(f"missing file {name}")
-        if f.stat().st_size != info["size"] or _sha256_file(f) != info["sha256"]:
+        if f.stat().st_size != info["size"] or file_sha256(f) != info["sha256"]:
             raise CorruptCacheEntry(f"file {name} does not match its manifest (truncated or modified)")
     return manifest
 
@@ -242,7 +236,7 @@ def load_or_build_dir(
         for f in sorted(tmp.iterdir()):
             with open(f, "rb") as fh:
                 os.fsync(fh.fileno())
-            files[f.name] = {"size": f.stat().st_size, "sha256": _sha256_file(f)}
+            files[f.name] = {"size": f.stat().st_size, "sha256": file_sha256(f)}
         manifest = {"version": CACHE_VERSION, "key": key, "files": files, "meta": meta}
         data = json.dumps(manifest, indent=1, sort_keys=True).encode()
         with open(tmp / _MANIFEST, "wb") as fh:

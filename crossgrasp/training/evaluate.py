@@ -164,13 +164,15 @@ def evaluate_policy_file(
 ) -> dict:
     """A policy file (`crossgrasp.training.policy`) on the fixed test episodes of `objects` with `hand`, through
     `adapter` (a learned adapter checkpoint; None: the Jacobian adapter), with the observation settings the policy was
-    trained with. Returns `evaluate_policy`'s result with what was evaluated. `gif`: write the first successful
+    trained with. Returns `evaluate_policy`'s result with what was evaluated (the policy's and adapter's sha256, the
+    evaluating commit). `gif`: write the first successful
     episode (else the first) there as an animated GIF (frames from a camera following the object). `episodes_of`:
     only these object indices of the (limited) set. `episode_seed`: each episode seeded on its own
     (`reseed_episode`), so that any subset of episodes gives the records it has in the whole."""
     from crossgrasp.adaptation.checkpoint import load_adapter
     from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
+    from crossgrasp.provenance import code_version, file_sha256
     from crossgrasp.training.config import ObservationSettings
     from crossgrasp.training.env import make_grasp_env
     from crossgrasp.training.policy import load_policy, read_policy
@@ -209,5 +211,6 @@ def evaluate_policy_file(
         "policy": str(policy), "hand": spec.name, "adapter": adapter or "jacobian", "objects": objects,
         "object_limit": object_limit, "poses": None if poses is None else list(poses), "max_steps": max_steps,
         "seed": seed, "episode_seed": episode_seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
-        "policy_code": meta.get("code"), **result,
+        "policy_code": meta.get("code"), "eval_code": code_version(), "policy_sha256": file_sha256(policy),
+        "adapter_sha256": file_sha256(adapter) if adapter else None, **result,
     }  # fmt: skip
