@@ -167,6 +167,10 @@ def report(args, chunks: dict, spans: dict) -> None:
     print(f"policy {args.policy}: {some['policy_counters']}")
     codes = sorted({c.get("eval_code") or "unrecorded" for h in records for c in chunks[h].values()})
     print(f"evaluated at: {', '.join(codes)}")
+    timed = [c for h in records for c in chunks[h].values() if "eval_seconds" in c]
+    if timed:
+        per = sum(c["eval_seconds"] for c in timed) / sum(c["episodes"] for c in timed)
+        print(f"{per:.2f} s per episode in one worker process ({len(timed)} timed chunks)")
     print(
         f"YCB: first {args.objects} objects x poses {args.poses} = {args.objects * len(args.poses)} episodes per hand"
     )

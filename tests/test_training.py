@@ -478,6 +478,7 @@ def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
     refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
     assert refused.returncode != 0 and "was made with" in refused.stderr
     assert data["chunks"]["allegro"]["0-1"]["eval_code"] and "evaluated at: " in shown.stdout
+    assert data["chunks"]["allegro"]["0-1"]["eval_seconds"] > 0 and "s per episode in one worker" in shown.stdout
     data["chunks"]["allegro"]["0-1"]["adapter_sha256"] = "0" * 64  # as if the adapter were retrained since
     part.write_text(json.dumps(data))
     other = run("--objects", "2", "--chunk", "1", "--resume", "--out", str(part))

@@ -12,6 +12,7 @@ Example:
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -192,10 +193,12 @@ def evaluate_policy_file(
             episodes = [e for e in episodes if e // 24 in set(episodes_of)]
         from crossgrasp.viz.episode import follow_object, save_gif
 
+        start = time.perf_counter()
         result = evaluate_policy(
             actor, env, episodes, progress=progress, desc=f"eval {spec.name}", frames=follow_object if gif else None,
             episode_seed=episode_seed,
         )  # fmt: skip
+        result["eval_seconds"] = time.perf_counter() - start
     finally:
         env.close()
     if gif:
