@@ -37,6 +37,13 @@ def _one(job: dict) -> dict:
     return evaluate_policy_file(**job)
 
 
+def in_checkout(path: str | Path) -> str:
+    """A path as written into results: relative to the repository when inside it (so that a run resumes from another
+    clone), else absolute."""
+    path = Path(path).resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def refuse_other_files(kept: dict, policy: Path, adapter: Path | None) -> None:
     """Exit when a kept chunk was run with a policy or adapter file other than the one there now (chunks from before
     the hashes were recorded are not checked)."""
@@ -90,12 +97,14 @@ def main() -> None:
         for a in range(0, args.objects, step)
     }
     same = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk")
-    settings = {k: str(args.policy) if k == "policy" else getattr(args, k) for k in same}
+    settings = {k: in_checkout(args.policy) if k == "policy" else getattr(args, k) for k in same}
     chunks: dict[str, dict] = {}
     if (args.resume or args.report) and args.out.exists():
         try:
             old = json.loads(args.out.read_text())
             kept = {k: old["args"][k] for k in same}
+            if Path(kept["policy"]).is_absolute():  # written before paths were kept relative to the checkout
+                kept["policy"] = in_checkout(kept["policy"])
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise SystemExit(f"--resume: {args.out} is not an eval_policy.py result with chunks ({exc})") from exc
         if kept != settings:
@@ -132,7 +141,7 @@ def main() -> None:
         if args.out is None:
             return
         data = {
-            "args": vars(args) | {"policy": str(args.policy), "out": str(args.out)},
+            "args": vars(args) | {"policy": in_checkout(args.policy), "out": str(args.out)},
             "results": [done[h] for h in args.hands if h in done],
             "chunks": chunks,
         }

@@ -460,6 +460,7 @@ def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
     assert run("--objects", "2", "--chunk", "1", "--out", str(part)).returncode == 0
     data = json.loads(part.read_text())
     assert sorted(data["chunks"]["allegro"]) == ["0-1", "1-2"]
+    assert data["args"]["policy"] == "checkpoints/policy/shadow_cpu/policy.pt"  # resumable from another clone
     del data["chunks"]["allegro"]["1-2"]  # as if stopped after the first chunk
     data["results"] = []
     part.write_text(json.dumps(data))
