@@ -178,6 +178,7 @@ def evaluate_policy_file(
     from crossgrasp.training.env import make_grasp_env
     from crossgrasp.training.policy import load_policy, read_policy
 
+    code = code_version()  # the checkout as the episodes start
     payload = read_policy(policy)
     obs = ObservationSettings(**payload["observation"])
     spec = load_hand(hand)
@@ -214,6 +215,6 @@ def evaluate_policy_file(
         "policy": str(policy), "hand": spec.name, "adapter": adapter or "jacobian", "objects": objects,
         "object_limit": object_limit, "poses": None if poses is None else list(poses), "max_steps": max_steps,
         "seed": seed, "episode_seed": episode_seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
-        "policy_code": meta.get("code"), "eval_code": code_version(), "policy_sha256": file_sha256(policy),
+        "policy_code": meta.get("code"), "eval_code": code, "policy_sha256": file_sha256(policy),
         "adapter_sha256": file_sha256(adapter) if adapter else None, **result,
     }  # fmt: skip
