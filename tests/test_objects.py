@@ -383,6 +383,41 @@ def test_corrupt_parts_entry_is_rebuilt(caplog):
     assert trimesh.load(again[0], force="mesh").is_convex
 
 
+@pytest.mark.parametrize("kind", ["npz", "dir"])
+def test_concurrent_misses_build_an_entry_once(kind):
+    """Two builders missing the same entry at once: one builds, the other waits on its lock and reads the entry
+    (before the lock both built it, e.g. two evaluation workers on a cold cache)."""
+    import threading
+
+    calls, key = [], cache_mod.content_key("demo", {"n": 1}, mesh_bytes=kind.encode())
+
+    def build_npz():
+        calls.append(1)
+        time.sleep(0.3)
+        return {"x": np.arange(3)}
+
+    def build_dir(folder):
+        calls.append(1)
+        time.sleep(0.3)
+        (folder / "a.txt").write_text("a")
+        return {"n": 1}
+
+    def ask():
+        if kind == "npz":
+            out.append(cache_mod.load_or_build_npz("demo", "obj", key, build_npz)["x"].tolist())
+        else:
+            path, meta = cache_mod.load_or_build_dir("demo", "obj", key, build_dir)
+            out.append([(path / "a.txt").read_text(), meta])
+
+    out: list = []
+    threads = [threading.Thread(target=ask) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and len(out) == 2 and out[0] == out[1]
+
+
 def test_cache_writes_are_atomic(tmp_path):
     obj = _asset(ProceduralSource("ring", 0))
     obj.surface_points()

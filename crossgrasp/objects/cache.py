@@ -5,7 +5,9 @@ JSON) and `CACHE_VERSION`. A changed mesh, a changed parameter or a new cache fo
 entry; it simply misses. Every write is atomic: a file is written to a temporary file in the same directory, flushed,
 fsynced and moved into place with `os.replace`; a multi-file entry (a folder) is built in a temporary folder and
 renamed into place, with a `manifest.json` that records the size and sha256 of each file. A reader that finds a
-truncated or otherwise corrupt entry logs a warning, removes it and rebuilds it.
+truncated or otherwise corrupt entry logs a warning, removes it and rebuilds it. Processes that miss the same entry
+at once build it once: the first holds an advisory lock (`flock` on `<root>/objects/.locks/<kind>/<entry>.lock`) while it
+builds, the others wait on it and then read its entry.
 
 The cache root is ``$CROSSGRASP_CACHE`` (default ``~/.cache/crossgrasp``); object data lives under ``<root>/objects``.
 
@@ -32,6 +34,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: entries are still atomic, only a concurrent miss builds twice
+    fcntl = None
 
 from crossgrasp.provenance import file_sha256
 
@@ -127,6 +134,25 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
+@contextlib.contextmanager
+def _build_lock(path: Path):
+    """Hold an exclusive lock for building the entry at `path` (its lock file is kept: removing it would let a third
+    process lock a new file while a second still waits on the old one). Released when the builder exits, even
+    when it dies."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if fcntl is None:
+        yield
+        return
+    lock = path.parent.parent / ".locks" / path.parent.name / f"{path.name}.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+b") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
 def _entry_name(label: str, key: str) -> str:
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)[:80]
     return f"{safe}-{key[:24]}"
@@ -152,24 +178,37 @@ def load_or_build_npz(
         dict of arrays, name -> array.
     """
     path = cache_root() / kind / (_entry_name(label, key) + ".npz")
-    if path.is_file():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-            if check is not None:
-                check(arrays)
-            log.debug("cache hit %s", path)
+    arrays = _read_npz(path, check)
+    if arrays is not None:
+        return arrays
+    with _build_lock(path):
+        arrays = _read_npz(path, check)  # built by another process while this one waited
+        if arrays is not None:
             return arrays
-        except Exception as err:
-            log.warning("corrupt cache entry %s (%s: %s); rebuilding it", path, type(err).__name__, err)
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-    arrays = build()
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+        arrays = build()
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(path, buf.getvalue())
     log.debug("cache write %s", path)
     return arrays
+
+
+def _read_npz(path: Path, check) -> dict[str, np.ndarray] | None:
+    """The arrays of a sound npz entry, or None when it is missing or corrupt (a corrupt one is removed)."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        if check is not None:
+            check(arrays)
+        log.debug("cache hit %s", path)
+        return arrays
+    except Exception as err:
+        log.warning("corrupt cache entry %s (%s: %s); rebuilding it", path, type(err).__name__, err)
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+        return None
 
 
 def _verify_dir(path: Path) -> dict[str, Any]:
@@ -219,15 +258,33 @@ def load_or_build_dir(
     """
     parent = cache_root() / kind
     path = parent / _entry_name(label, key)
-    if path.is_dir():
-        try:
-            manifest = _verify_dir(path)
-            log.debug("cache hit %s", path)
-            return path, manifest.get("meta", {})
-        except CorruptCacheEntry as err:
-            log.warning("corrupt cache entry %s (%s); rebuilding it", path, err)
-            _remove_tree(path)
-    parent.mkdir(parents=True, exist_ok=True)
+    meta = _read_dir(path)
+    if meta is not None:
+        return path, meta
+    with _build_lock(path):
+        meta = _read_dir(path)  # built by another process while this one waited
+        if meta is not None:
+            return path, meta
+        return _build_dir(path, key, build)
+
+
+def _read_dir(path: Path) -> dict[str, Any] | None:
+    """The metadata of a sound folder entry, or None when it is missing or corrupt (a corrupt one is removed)."""
+    if not path.is_dir():
+        return None
+    try:
+        manifest = _verify_dir(path)
+    except CorruptCacheEntry as err:
+        log.warning("corrupt cache entry %s (%s); rebuilding it", path, err)
+        _remove_tree(path)
+        return None
+    log.debug("cache hit %s", path)
+    return manifest.get("meta", {})
+
+
+def _build_dir(path: Path, key: str, build: Callable[[Path], dict[str, Any]]) -> tuple[Path, dict[str, Any]]:
+    """Build the folder entry in a temporary folder and rename it into place (the caller holds its build lock)."""
+    parent = path.parent
     tmp = Path(tempfile.mkdtemp(dir=parent, prefix=_TMP_PREFIX + path.name + "."))
     try:
         os.chmod(tmp, _DIR_MODE)
