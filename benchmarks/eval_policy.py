@@ -201,6 +201,14 @@ def report(args, chunks: dict, spans: dict) -> None:
             f"({wins} / {r['episodes']}; 95 % CI {100 * lo:.1f}-{100 * hi:.1f}) | {q} | {100 * r['stop_rate']:.0f} % | "
             f"{r['mean_steps']:.0f} | {sr} % | {q1} |"
         )
+    from crossgrasp.envs.poses import TEST_AZIMUTHS, TEST_ELEVATIONS_DEG
+
+    for hand, recs in records.items():  # the 24 poses are 3 elevations x 8 azimuths, in that order
+        rates = []
+        for i, elevation in enumerate(TEST_ELEVATIONS_DEG):
+            hits = [x["success"] for x in recs if x["pose"] // TEST_AZIMUTHS == i]
+            rates.append(f"{elevation:.0f} deg {100 * sum(hits) / len(hits):.1f} % of {len(hits)}" if hits else "")
+        print(f"{hand} by start elevation: {', '.join(r for r in rates if r)}")
     if args.plot is not None:
         from crossgrasp.viz.curves import plot_success_by_object
 
