@@ -100,15 +100,16 @@ def main() -> None:
     settings = {k: in_checkout(args.policy) if k == "policy" else getattr(args, k) for k in same}
     chunks: dict[str, dict] = {}
     if (args.resume or args.report) and args.out.exists():
+        flag = "--report" if args.report else "--resume"
         try:
             old = json.loads(args.out.read_text())
             kept = {k: old["args"][k] for k in same}
             if Path(kept["policy"]).is_absolute():  # written before paths were kept relative to the checkout
                 kept["policy"] = in_checkout(kept["policy"])
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise SystemExit(f"--resume: {args.out} is not an eval_policy.py result with chunks ({exc})") from exc
+            raise SystemExit(f"{flag}: {args.out} is not an eval_policy.py result with chunks ({exc})") from exc
         if kept != settings:
-            raise SystemExit(f"--resume: {args.out} was made with {kept}, not {settings}: use another --out")
+            raise SystemExit(f"{flag}: {args.out} was made with {kept}, not {settings}: use another --out")
         chunks = old.get("chunks", {})
     if args.report:
         report(args, chunks, spans)
