@@ -204,12 +204,17 @@ def report(args, chunks: dict, spans: dict) -> None:
         )
     from crossgrasp.envs.poses import TEST_AZIMUTHS, TEST_ELEVATIONS_DEG
 
+    def rates(recs: list[dict], part, values) -> str:  # success per value of one coordinate of the start pose
+        out = []
+        for i, value in enumerate(values):
+            hits = [x["success"] for x in recs if part(x["pose"]) == i]
+            out += [f"{value:.0f} deg {100 * sum(hits) / len(hits):.1f} % of {len(hits)}"] if hits else []
+        return ", ".join(out)
+
+    azimuths = [360 * a / TEST_AZIMUTHS for a in range(TEST_AZIMUTHS)]
     for hand, recs in records.items():  # the 24 poses are 3 elevations x 8 azimuths, in that order
-        rates = []
-        for i, elevation in enumerate(TEST_ELEVATIONS_DEG):
-            hits = [x["success"] for x in recs if x["pose"] // TEST_AZIMUTHS == i]
-            rates.append(f"{elevation:.0f} deg {100 * sum(hits) / len(hits):.1f} % of {len(hits)}" if hits else "")
-        print(f"{hand} by start elevation: {', '.join(r for r in rates if r)}")
+        print(f"{hand} by start elevation: {rates(recs, lambda p: p // TEST_AZIMUTHS, TEST_ELEVATIONS_DEG)}")
+        print(f"{hand} by start azimuth: {rates(recs, lambda p: p % TEST_AZIMUTHS, azimuths)}")
     if args.plot is not None:
         from crossgrasp.viz.curves import plot_success_by_object
 

@@ -475,6 +475,7 @@ def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
     assert shown.returncode == 0 and "objects 1-2" not in shown.stdout, shown.stderr
     assert "| allegro | checkpoints/adapters/allegro.pt | 1 of 2 |" in shown.stdout and png.exists()
     assert "allegro by start elevation: 30 deg " in shown.stdout and "% of 1" in shown.stdout  # pose 0: 30 deg
+    assert "allegro by start azimuth: 0 deg " in shown.stdout  # and azimuth 0
     missing = run("--objects", "2", "--report", "--out", str(tmp_path / "none.json"))
     assert missing.returncode == 2 and "does not exist" in missing.stderr
     refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
