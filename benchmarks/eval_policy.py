@@ -191,8 +191,8 @@ def report(args, chunks: dict, spans: dict) -> None:
     for hand, recs in records.items():
         r = summarize_episodes(recs)
         sr, q1 = PAPER.get(hand, (float("nan"), float("nan")))
-        adapter = Path(next(iter(chunks[hand].values()))["adapter"] or "none")
-        adapter = adapter.relative_to(ROOT) if adapter.is_relative_to(ROOT) else adapter
+        adapter = next(iter(chunks[hand].values()))["adapter"]
+        adapter = in_checkout(adapter) if adapter else "none"
         n_obj = len({x["object"] for x in recs})
         wins = sum(x["success"] for x in recs)
         lo, hi = success_interval(wins, r["episodes"])
