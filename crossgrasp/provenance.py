@@ -11,14 +11,20 @@ __all__ = ["code_version", "file_sha256"]
 _ROOT = Path(__file__).resolve().parent.parent
 
 
-def code_version() -> str:
-    """The git commit of the checkout (with "+dirty" when it has uncommitted changes), or "unknown" outside git."""
+# What decides what a run computes. Uncommitted edits elsewhere (documentation, the result files a benchmark is
+# writing into) do not make a run "+dirty"; checkpoints and datasets are recorded by their own sha256.
+CODE_PATHS = ("crossgrasp", "recipes", "tools", "benchmarks/*.py", "pyproject.toml", "Makefile")
+
+
+def code_version(root: str | Path = _ROOT) -> str:
+    """The git commit of the checkout at ``root``, with "+dirty" when the code in it (``CODE_PATHS``: the package,
+    recipes, tools, benchmark scripts, pyproject and Makefile) has uncommitted changes; "unknown" outside git."""
     try:
         commit = subprocess.run(
-            ["git", "-C", str(_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "-C", str(_ROOT), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS],
             capture_output=True, text=True, timeout=5, check=True,
         ).stdout.strip()  # fmt: skip
     except (OSError, subprocess.SubprocessError):
