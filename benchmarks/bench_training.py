@@ -58,7 +58,7 @@ def main() -> None:
     ap.add_argument("overrides", nargs="*", help="section.field=value recipe overrides")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from crossgrasp.demos.replay import transition_bytes
+    from crossgrasp.training.replay import transition_bytes
     from crossgrasp.training import Trainer, load_train_config
 
     out = Path(os.environ.get("TMPDIR", "/tmp")) / "bench_training"

@@ -37,7 +37,7 @@ def main() -> None:
 
     from crossgrasp import keys
     from crossgrasp.adaptation.checkpoint import load_adapter
-    from crossgrasp.demos.replay import DemoSeededReplay
+    from crossgrasp.training.replay import DemoSeededReplay
     from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.hands import load_hand
     from crossgrasp.training import load_train_config

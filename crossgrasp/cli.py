@@ -394,16 +394,15 @@ def _synth(args) -> int:
 
 def _train(args) -> int:
     from crossgrasp.adaptation.checkpoint import CheckpointError
-    from crossgrasp.training import Trainer, load_train_config
+    from crossgrasp.training import build_run, load_train_config, train
 
     try:
         cfg = load_train_config(args.recipe, args.overrides)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}")
         return 2
-    trainer = Trainer(cfg, progress=not args.no_progress)
     try:
-        result = trainer.run(resume=args.resume)
+        result = train(build_run(cfg, progress=not args.no_progress), resume=args.resume, progress=not args.no_progress)
     except CheckpointError as exc:
         print(f"error: {exc}")
         return 2
@@ -499,7 +498,7 @@ def _demos(args) -> int:
             f"(demo {k + 1} of the {len(tries)} tried)"
         )
         return 0
-    from crossgrasp.demos.replay import DemoSeededReplay
+    from crossgrasp.training.replay import DemoSeededReplay
 
     cfg = RecordConfig(grasps_per_object=args.per_object, ibs=ibs, demo=demo, seed=args.seed)
     trajectories, stats = record_demos(
@@ -512,7 +511,7 @@ def _demos(args) -> int:
     rb = DemoSeededReplay(env_capacity=1, demo_capacity=max(len(data), 1))
     rb.extend_demos(data)
     rb.save(out / "buffer")
-    from crossgrasp.demos.replay import transition_bytes
+    from crossgrasp.training.replay import transition_bytes
 
     stats["transition_bytes"] = transition_bytes(data)
     atomic_write_bytes(out / "expert.json", json.dumps(stats, indent=2).encode())

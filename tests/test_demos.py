@@ -18,7 +18,7 @@ from crossgrasp.demos import GraspSynthesizer, ObjectSDF, SynthConfig
 from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
 from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
 from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
-from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
+from crossgrasp.training.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.demos.store import GraspStore, GraspStoreError, ObjectGrasps
 from crossgrasp.demos.synthesis import rotvec_matrix
 from crossgrasp.demos.validate import GraspValidator

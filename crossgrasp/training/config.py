@@ -1,19 +1,24 @@
-"""Training recipes (`recipes/train/*.yaml`): every setting of a SAC run, with dotted command-line overrides.
+"""Training recipes (`recipes/train/*.yaml`): every setting of a training run, with dotted command-line overrides.
 
-A recipe is a mapping of sections, each the fields of one dataclass below; unknown sections or fields are refused with
-the valid names. Overrides are ``section.field=value`` strings (values parsed as YAML), e.g.
-``crossgrasp train recipes/train/smoke.yaml collector.total_frames=200 seed=3``.
+A recipe is a mapping of sections, each the fields of one dataclass below (`TrainConfig`); it is read by the project's
+one configuration system (`crossgrasp.config.load_config`): unknown keys, values of the wrong type and values out of
+their declared range are refused before any work starts, naming the key, the value and what is valid. Overrides are
+``section.field=value`` strings, e.g. ``crossgrasp train train/smoke collector.total_frames=200 sac.lr_actor=1e-3``.
+The env's episode and reward settings (`env`, `crossgrasp.envs.grasp_env.EnvConfig`), the physics and lift test
+(`sim`, `crossgrasp.sim.world.SimConfig`) and the observation (`observation.ibs`, `crossgrasp.geometry.ibs.IBSConfig`)
+are sections under the names the library uses.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
 
-import yaml
-
+from crossgrasp.config import load_config, recipe_path, setting
+from crossgrasp.envs.grasp_env import EnvConfig
+from crossgrasp.geometry.ibs import IBSConfig
 from crossgrasp.models import ModelConfig
+from crossgrasp.sim.world import SimConfig
 
 __all__ = [
     "AdapterSettings",
@@ -30,70 +35,82 @@ __all__ = [
 ]
 
 
+def _cpu_ibs() -> IBSConfig:
+    return IBSConfig(v=10, num_points=512)
+
+
 @dataclasses.dataclass(frozen=True)
 class ObservationSettings:
-    """The transform chain: IBS sampling and the posed hand cloud."""
+    """The transform chain: the IBS sampler's settings and the size of the posed hand cloud.
 
-    ibs_v: int = 10
-    ibs_points: int = 512
-    ibs_radius: float = 0.18
-    num_surface_points: int = 4000
+    Attributes:
+        ibs: the IBS (`IBSConfig`: the paper's are v=20 and 4096 points; the CPU default samples v=10 and keeps 512).
+        num_surface_points: points of the posed hand cloud the IBS is computed against.
+    """
 
-    def ibs(self):
-        """The `IBSConfig` these settings describe."""
-        from crossgrasp.geometry.ibs import IBSConfig
+    ibs: IBSConfig = dataclasses.field(default_factory=_cpu_ibs)
+    num_surface_points: int = setting(4000, ge=1)
 
-        return IBSConfig(radius=self.ibs_radius, v=self.ibs_v, num_points=self.ibs_points)
+    @classmethod
+    def from_dict(cls, data: dict) -> ObservationSettings:
+        """From a policy file's ``observation`` (also the flat layout of files written before the ``ibs`` section:
+        ``ibs_v``, ``ibs_points``, ``ibs_radius``)."""
+        data = dict(data)
+        if "ibs" not in data:
+            flat = {"ibs_v": "v", "ibs_points": "num_points", "ibs_radius": "radius"}
+            data["ibs"] = {new: data.pop(old) for old, new in flat.items() if old in data}
+        ibs = data.pop("ibs")
+        return cls(ibs=dataclasses.replace(_cpu_ibs(), **ibs) if isinstance(ibs, dict) else ibs, **data)
 
 
 @dataclasses.dataclass(frozen=True)
 class SACSettings:
     """SAC (../shared/PAPER_FACTS.md section 8, the predecessor's values by default)."""
 
-    gamma: float = 0.99
-    tau: float = 0.005
-    lr_actor: float = 3e-4
-    lr_critic: float = 3e-4
-    lr_alpha: float = 3e-5
-    batch_size: int = 32
-    terminal_share: float = 0.0  # > 0: this share of each SAC batch is terminal transitions (stops, losses) of each
+    gamma: float = setting(0.99, ge=0, le=1)
+    tau: float = setting(0.005, gt=0, le=1)
+    lr_actor: float = setting(3e-4, ge=0)
+    lr_critic: float = setting(3e-4, ge=0)
+    lr_alpha: float = setting(3e-5, ge=0)
+    batch_size: int = setting(32, ge=1)
+    terminal_share: float = setting(
+        0.0, ge=0, lt=1
+    )  # > 0: this share of each SAC batch is terminal transitions (stops, losses) of each
     # buffer (DemoSeededReplay.sample; not in the paper): the lift's reward reaches the critic more often
-    updates_per_frame: float = 1.0
-    init_random_frames: int = 0
-    bc_updates: int = 0  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
-    bc_batch_size: int = 64
-    bc_stop_weight: float = 1.0  # the stop's squared error counts this much beside the mean over the motion coordinates
-    bc_stop_share: float = 0.125  # this share of each cloning batch is drawn from the demo transitions that stop
-    bc_weight: float = 0.0  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
-    bc_scale_weight: float = 0.0  # > 0: cloning also fits the policy's spread to its own error (maximum likelihood)
-    alpha_init: float = 1.0  # SAC's initial temperature (the predecessor's log alpha starts at 0)
+    updates_per_frame: float = setting(1.0, ge=0)
+    init_random_frames: int = setting(0, ge=0)
+    bc_updates: int = setting(
+        0, ge=0
+    )  # behaviour-cloning steps of the actor on the demo buffer before SAC (0: none, the paper)
+    bc_batch_size: int = setting(64, ge=1)
+    bc_stop_weight: float = setting(
+        1.0, ge=0
+    )  # the stop's squared error counts this much beside the mean over the motion coordinates
+    bc_stop_share: float = setting(
+        0.125, ge=0, lt=1
+    )  # this share of each cloning batch is drawn from the demo transitions that stop
+    bc_weight: float = setting(
+        0.0, ge=0
+    )  # > 0: cloning beside SAC, the actor's loss normalised by |Q| + bc_weight x cloning (TD3+BC)
+    bc_scale_weight: float = setting(
+        0.0, ge=0
+    )  # > 0: cloning also fits the policy's spread to its own error (maximum likelihood)
+    alpha_init: float = setting(1.0, gt=0)  # SAC's initial temperature (the predecessor's log alpha starts at 0)
     target_entropy_per_dim: float = -1.0  # nats per action coordinate in [-1, 1] units (the predecessor's -dim)
-    critic_warmup: int = 0  # critic-only updates on the demo buffer before the first frame (the actor waits)
+    critic_warmup: int = setting(
+        0, ge=0
+    )  # critic-only updates on the demo buffer before the first frame (the actor waits)
     bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
     # (crossgrasp.training.loss); True: plain SACLoss on the summed reward (runs before 2026-12-14 trained so)
     init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
-
-    def __post_init__(self) -> None:
-        if min(self.bc_weight, self.bc_stop_weight, self.bc_updates, self.bc_scale_weight, self.critic_warmup) < 0:
-            raise ValueError(
-                f"sac.bc_weight, sac.bc_stop_weight, sac.bc_updates, sac.bc_scale_weight and sac.critic_warmup must "
-                f"be >= 0, got {self.bc_weight}, {self.bc_stop_weight}, {self.bc_updates}, {self.bc_scale_weight}, "
-                f"{self.critic_warmup}"
-            )
-        if not self.alpha_init > 0:
-            raise ValueError(f"sac.alpha_init must be > 0 (a temperature), got {self.alpha_init}")
-        if not 0 <= self.bc_stop_share < 1:
-            raise ValueError(f"sac.bc_stop_share must be in [0, 1), got {self.bc_stop_share}")
-        if not 0 <= self.terminal_share < 1:
-            raise ValueError(f"sac.terminal_share must be in [0, 1), got {self.terminal_share}")
 
 
 @dataclasses.dataclass(frozen=True)
 class ReplaySettings:
     """Buffer sizes (transitions) and where they live (RAM unless `memmap`)."""
 
-    env_capacity: int = 100_000
-    demo_capacity: int = 50_000
+    env_capacity: int = setting(100_000, ge=1)
+    demo_capacity: int = setting(50_000, ge=1)
     memmap: bool = False
 
 
@@ -108,14 +125,10 @@ class DemoSettings:
     """
 
     store: str | None = "data/grasps"
-    episodes: int = 0
-    per_object: int = 20
-    start: str = "initial"
+    episodes: int = setting(0, ge=0)
+    per_object: int = setting(20, ge=1)
+    start: str = setting("initial", choices=("initial", "pregrasp"))
     from_replay: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.start not in ("initial", "pregrasp"):
-            raise ValueError(f"demos.start must be 'initial' or 'pregrasp', got {self.start!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,20 +147,15 @@ class CollectorSettings:
     learner is the fastest layout (benchmarks/bench_training.py).
     """
 
-    frames_per_batch: int = 200
-    total_frames: int = 10_000
-    max_steps: int = 200
-    workers: int = 1
+    frames_per_batch: int = setting(200, ge=1)
+    total_frames: int = setting(10_000, ge=1)
+    workers: int = setting(1, ge=1)
     sync: bool = True
-    backend: str = "local"
+    backend: str = setting("local", choices=("local", "ray"))
     ray_address: str | None = None
 
     def __post_init__(self) -> None:
-        if self.backend not in ("local", "ray"):
-            raise ValueError(f"collector.backend must be 'local' or 'ray', got {self.backend!r}")
-        if self.workers < 1:
-            raise ValueError(f"collector.workers must be >= 1, got {self.workers}")
-        if self.frames_per_batch % self.workers:
+        if self.workers >= 1 and self.frames_per_batch % self.workers:
             raise ValueError(
                 f"collector.frames_per_batch ({self.frames_per_batch}) must be a multiple of collector.workers "
                 f"({self.workers})"
@@ -174,21 +182,13 @@ class AdapterSettings:
             contact_bank, ...); its `updates` sets the length of the learning-rate schedule.
     """
 
-    kind: str = "learned"
+    kind: str = setting("learned", choices=("learned", "jacobian"))
     init: str | None = None
     train: bool = True
-    updates_per_frame: float = 1.0
-    replay_fraction: float = 0.25
+    updates_per_frame: float = setting(1.0, ge=0)
+    replay_fraction: float = setting(0.25, ge=0, le=1)
     network: dict = dataclasses.field(default_factory=dict)
     settings: dict = dataclasses.field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("learned", "jacobian"):
-            raise ValueError(f"adapter.kind must be 'learned' or 'jacobian', got {self.kind!r}")
-        if not 0.0 <= self.replay_fraction <= 1.0:
-            raise ValueError(f"adapter.replay_fraction must be in [0, 1], got {self.replay_fraction}")
-        if self.updates_per_frame < 0:
-            raise ValueError(f"adapter.updates_per_frame must be >= 0, got {self.updates_per_frame}")
 
     @property
     def trained(self) -> bool:
@@ -208,11 +208,11 @@ class EvalSettings:
         seed: the eval env's seed (its stop draws).
     """
 
-    every_frames: int = 0
+    every_frames: int = setting(0, ge=0)
     objects: str = "ycb"
-    object_limit: int | None = 4
-    poses: tuple[int, ...] | None = (0, 3, 9, 14, 18, 23)
-    max_steps: int = 200
+    object_limit: int | None = setting(4, ge=1)
+    poses: tuple[int, ...] | None = setting((0, 3, 9, 14, 18, 23), ge=0, le=23)
+    max_steps: int = setting(200, ge=1)
     seed: int = 12345
 
 
@@ -221,12 +221,8 @@ class LogSettings:
     """Where the scalars go: TorchRL loggers. `csv` always; `wandb` (offline unless `wandb_mode: online`)."""
 
     wandb: bool = False
-    wandb_mode: str = "offline"
+    wandb_mode: str = setting("offline", choices=("offline", "online", "disabled"))
     wandb_project: str = "crossgrasp"
-
-    def __post_init__(self) -> None:
-        if self.wandb_mode not in ("offline", "online", "disabled"):
-            raise ValueError(f"log.wandb_mode must be offline, online or disabled, got {self.wandb_mode!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,7 +230,7 @@ class CheckpointSettings:
     """Where the run writes, and how often it checkpoints (wall-clock seconds and at the end)."""
 
     out: str = "runs/train/run"
-    every_seconds: float = 300.0
+    every_seconds: float = setting(300.0, ge=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,9 +240,13 @@ class TrainConfig:
     hand: str = "shadow"
     objects: str = "train"
     objects_from_store: bool = False
-    object_limit: int | None = None
+    object_limit: int | None = setting(None, ge=1)
     seed: int = 0
-    threads: int | None = 1  # torch threads of the learner (None: torch's default); 2 were slower than 1 here
+    threads: int | None = setting(
+        1, ge=1
+    )  # torch threads of the learner (None: torch's default); 2 were slower than 1 here
+    env: EnvConfig = dataclasses.field(default_factory=EnvConfig)
+    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     observation: ObservationSettings = dataclasses.field(default_factory=ObservationSettings)
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     sac: SACSettings = dataclasses.field(default_factory=SACSettings)
@@ -270,58 +270,10 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
-_SECTIONS = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
-_NESTED = {
-    "observation": ObservationSettings, "model": ModelConfig, "sac": SACSettings, "replay": ReplaySettings,
-    "demos": DemoSettings, "collector": CollectorSettings, "checkpoint": CheckpointSettings,
-    "adapter": AdapterSettings, "eval": EvalSettings, "log": LogSettings,
-}  # fmt: skip
-
-
-def _build(cls, data: dict, where: str):
-    valid = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(data) - set(valid)
-    if unknown:
-        raise ValueError(f"{where}: unknown settings {sorted(unknown)}; valid: {sorted(valid)}")
-    kwargs = {}
-    for k, v in data.items():
-        default = getattr(cls(), k) if k in valid else None
-        kwargs[k] = tuple(v) if isinstance(default, tuple) and isinstance(v, list) else v
-    return cls(**kwargs)
-
-
-def _apply(data: dict, override: str) -> None:
-    if "=" not in override:
-        raise ValueError(f"override {override!r} is not of the form section.field=value")
-    key, value = override.split("=", 1)
-    parts = key.strip().split(".")
-    node = data
-    for p in parts[:-1]:
-        node = node.setdefault(p, {})
-        if not isinstance(node, dict):
-            raise ValueError(f"override {override!r}: {p!r} is not a section")
-    node[parts[-1]] = yaml.safe_load(value)
-
-
 def load_train_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """Read a recipe and apply ``section.field=value`` overrides."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"recipe {path} not found")
-    data: dict[str, Any] = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a recipe is a mapping of sections, got {type(data).__name__}")
-    for o in overrides:
-        _apply(data, o)
-    unknown = set(data) - set(_SECTIONS)
-    if unknown:
-        raise ValueError(f"{path}: unknown sections {sorted(unknown)}; valid: {sorted(_SECTIONS)}")
-    kwargs = {}
-    for k, v in data.items():
-        if k in _NESTED:
-            if not isinstance(v, dict):
-                raise ValueError(f"{path}: section {k!r} must be a mapping")
-            kwargs[k] = _build(_NESTED[k], v, f"{path}: {k}")
-        else:
-            kwargs[k] = v
-    return TrainConfig(**kwargs)
+    """A training recipe (a path, or a shipped one such as ``train/smoke``) with ``section.field=value`` overrides.
+
+    Raises:
+        crossgrasp.config.ConfigError: the recipe or an override does not fit `TrainConfig`.
+    """
+    return load_config(TrainConfig, recipe_path(path, "train"), overrides)

@@ -9,7 +9,9 @@ Example:
 
 from __future__ import annotations
 
+from crossgrasp.envs.grasp_env import EnvConfig
 from crossgrasp.hands import load_hand
+from crossgrasp.sim.world import SimConfig
 from crossgrasp.training.config import ObservationSettings, TrainConfig
 
 __all__ = ["make_grasp_env", "make_train_env"]
@@ -17,31 +19,36 @@ __all__ = ["make_grasp_env", "make_train_env"]
 
 def make_grasp_env(
     hand, observation: ObservationSettings, objects, seed: int, *, adapter=None, split: str = "train",
-    max_steps: int = 200,
+    max_steps: int | None = None, env: EnvConfig | None = None, sim: SimConfig | None = None,
 ):  # fmt: skip
     """GraspEnv over `objects` behind the full transform chain with `observation`'s settings (IBS, hand cloud) and
-    `adapter` as the AdapterTransform's module (the Jacobian adapter when None)."""
+    `adapter` as the AdapterTransform's module (the Jacobian adapter when None); `env` and `sim` are the episode /
+    reward and physics settings (their defaults when None), `max_steps` replaces `env.max_steps` when given."""
+    import dataclasses
+
     from torchrl.envs import TransformedEnv
 
     from crossgrasp.envs import GraspEnv
-    from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.transforms import grasp_transforms
 
     spec = load_hand(hand) if isinstance(hand, str) else hand
     chain = grasp_transforms(
-        spec, ibs=observation.ibs(), num_surface_points=observation.num_surface_points, drop_intermediates=True,
+        spec, ibs=observation.ibs, num_surface_points=observation.num_surface_points, drop_intermediates=True,
         seed=seed, adapter=adapter,
     )  # fmt: skip
-    env = GraspEnv(hand=spec, objects=objects, split=split, seed=seed, config=EnvConfig(max_steps=max_steps))
-    return TransformedEnv(env, chain)
+    env = env or EnvConfig()
+    if max_steps is not None:
+        env = dataclasses.replace(env, max_steps=int(max_steps))
+    base = GraspEnv(hand=spec, objects=objects, split=split, seed=seed, config=env, sim=sim)
+    return TransformedEnv(base, chain)
 
 
 def make_train_env(config: TrainConfig, objects, seed: int, adapter=None, split: str = "train", max_steps=None):
     """`make_grasp_env` for a recipe (a module-level factory: worker processes of a multi-process collector build
     their env with it)."""
     return make_grasp_env(
-        config.hand, config.observation, objects, seed, adapter=adapter, split=split,
-        max_steps=max_steps or config.collector.max_steps,
+        config.hand, config.observation, objects, seed, adapter=adapter, split=split, max_steps=max_steps,
+        env=config.env, sim=config.sim,
     )  # fmt: skip
 
 

@@ -180,7 +180,7 @@ def evaluate_policy_file(
 
     code = code_version()  # the checkout as the episodes start
     payload = read_policy(policy)
-    obs = ObservationSettings(**payload["observation"])
+    obs = ObservationSettings.from_dict(payload["observation"])
     spec = load_hand(hand)
     module = load_adapter(adapter, spec) if adapter else None
     objs = load_object_set(objects)

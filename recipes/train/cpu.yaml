@@ -11,10 +11,8 @@ hand: shadow
 objects: train
 objects_from_store: true   # train on the objects that have demonstrations (data/grasps/shadow)
 seed: 123456               # the predecessor's seed
-observation:
-  ibs_v: 10
-  ibs_points: 512
-  ibs_radius: 0.18
+observation:               # crossgrasp.geometry.ibs.IBSConfig under ibs, the posed hand cloud's size
+  ibs: {v: 10, num_points: 512, radius: 0.18}
   num_surface_points: 4000
 model: {}                  # crossgrasp.models.ModelConfig defaults (transformer, d_model 64, 2 layers)
 sac:                       # the predecessor's SAC (PAPER_FACTS.md section 8) ...
@@ -59,10 +57,11 @@ adapter:                   # trained beside SAC, starting from the shipped self-
   updates_per_frame: 0.25
   replay_fraction: 0.25
   settings: {lr: 3.0e-4, lr_final: 1.0e-5, updates: 250000}
+env:                       # crossgrasp.envs.grasp_env.EnvConfig: the episode cap and the reward terms
+  max_steps: 200
 collector:
   frames_per_batch: 200
   total_frames: 500000
-  max_steps: 200
   workers: 1
   sync: false              # one env process beside the learner: 7.5 frames/s against 6.8 in process (BENCHMARKS.md)
 eval:                      # held-out: 4 YCB objects x 6 of their fixed test poses, every 10k frames

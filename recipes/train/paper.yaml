@@ -10,10 +10,8 @@ hand: shadow
 objects: train
 objects_from_store: true
 seed: 123456
-observation:
-  ibs_v: 20
-  ibs_points: 4096
-  ibs_radius: 0.18
+observation:               # crossgrasp.geometry.ibs.IBSConfig under ibs, the posed hand cloud's size
+  ibs: {v: 20, num_points: 4096, radius: 0.18}
   num_surface_points: 13000
 model:                     # the "paper-like" widths of benchmarks/bench_models.py (the predecessor: hidden 512)
   d_model: 256
@@ -44,10 +42,11 @@ adapter:                   # joint training from scratch, as many updates as SAC
   updates_per_frame: 1.0
   replay_fraction: 0.25
   settings: {updates: 800000}
+env:                       # crossgrasp.envs.grasp_env.EnvConfig: the episode cap and the reward terms
+  max_steps: 200
 collector:
   frames_per_batch: 1000
   total_frames: 800000     # ... so 800k updates
-  max_steps: 200
   workers: 8
 eval:
   every_frames: 20000

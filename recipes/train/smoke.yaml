@@ -6,9 +6,8 @@ objects: train
 objects_from_store: true   # the env's objects: those with grasps in demos.store
 object_limit: 2
 seed: 0
-observation:
-  ibs_v: 6
-  ibs_points: 64
+observation:               # crossgrasp.geometry.ibs.IBSConfig under ibs, the posed hand cloud's size
+  ibs: {v: 6, num_points: 64}
   num_surface_points: 1000
 model:                     # crossgrasp.models.ModelConfig: a small network
   d_model: 32
@@ -27,10 +26,11 @@ demos:
   store: data/grasps
   episodes: 2
   per_object: 1
+env:                       # crossgrasp.envs.grasp_env.EnvConfig: the episode cap and the reward terms
+  max_steps: 30
 collector:
   frames_per_batch: 16
   total_frames: 48
-  max_steps: 30
 checkpoint:
   out: runs/train/smoke
   every_seconds: 0
