@@ -296,56 +296,47 @@ RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 
 
 def _transfer(args) -> int:
+    import dataclasses
     import json
 
     import torch
-    import yaml
 
     from crossgrasp.adaptation import save_adapter, train_adapter
     from crossgrasp.adaptation.evaluate import evaluate_adapter
+    from crossgrasp.adaptation.recipe import load_transfer_recipe
     from crossgrasp.adaptation.train import adapter_meta
     from crossgrasp.hands import HandKinematics, load_hand
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.provenance import code_version
 
     spec = load_hand(args.hand)
-    path = args.recipe
-    if path is None:
-        own = RECIPES / "transfer" / f"{spec.name}.yaml"
-        path = own if own.exists() else RECIPES / "transfer" / "default.yaml"
-    if not Path(path).exists():
-        print(f"error: recipe {path} not found; the shipped ones are in {RECIPES / 'transfer'}")
-        return 2
-    recipe = yaml.safe_load(Path(path).read_text()) or {}
-    unknown = set(recipe) - {"hand", "adapter", "train", "eval", "out"}
-    if unknown:
-        print(f"error: recipe {path} has unknown sections {sorted(unknown)}; valid: adapter, train, eval, out, hand")
-        return 2
-    train_kw = dict(recipe.get("train") or {})
-    if args.updates is not None:
-        train_kw["updates"] = args.updates
-    out = Path(args.out or recipe.get("out") or Path("runs/transfer") / spec.name)
+    overrides = [f"train.updates={args.updates}"] if args.updates is not None else []
+    recipe = load_transfer_recipe(args.recipe, hand=args.hand, overrides=overrides)
+    path = recipe_path_used = args.recipe or f"transfer/{spec.name}"
+    out = Path(args.out) if args.out else recipe.out_dir(spec.name)
     out.mkdir(parents=True, exist_ok=True)
     if args.threads < 1:
         print(f"error: --threads must be >= 1, got {args.threads}")
         return 2
     torch.set_num_threads(args.threads)
+    train_kw = dataclasses.asdict(recipe.train)
+    adapter_kw = dataclasses.asdict(recipe.adapter)
+    del recipe_path_used
     kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float32)
     print(f"transfer to {spec.name} ({spec.num_fingers} fingers, {spec.dof} DOF): recipe {path}, output {out}")
     adapter, _ = train_adapter(
         kin,
         checkpoint=out / "train.pt",
         progress=not args.no_progress,
-        adapter_kwargs=recipe.get("adapter"),
+        adapter_kwargs=adapter_kw,
         **train_kw,
     )
     meta = adapter_meta(
-        out / "train.pt", recipe=str(path), adapter_kwargs=recipe.get("adapter") or {}, threads=args.threads,
+        out / "train.pt", recipe=str(path), adapter_kwargs=adapter_kw, threads=args.threads,
         code=code_version(),
     )  # fmt: skip
     save_adapter(out / "adapter.pt", adapter, meta)
-    ev = recipe.get("eval") or {}
-    report = evaluate_adapter(kin, adapter, samples=int(ev.get("samples", 2048)), seed=int(ev.get("seed", 12345)))
+    report = evaluate_adapter(kin, adapter, samples=recipe.eval.samples, seed=recipe.eval.seed)
     report.update({k: meta[k] for k in ("recipe", "updates", "code", "hand", "train_seconds", "contact_bank")})
     atomic_write_bytes(out / "report.json", json.dumps(report, indent=2).encode())
     print(

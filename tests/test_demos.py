@@ -233,9 +233,9 @@ def test_recipes_load_and_refuse_unknown_settings(tmp_path):
     with pytest.raises(ValueError, match="batchh"):
         load_synth_recipe(bad)
     bad.write_text("selekt: {}\n")
-    with pytest.raises(ValueError, match="unknown sections"):
+    with pytest.raises(ValueError, match="unknown key 'selekt'"):
         load_synth_recipe(bad)
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ValueError, match="not found"):
         load_synth_recipe(tmp_path / "none.yaml")
 
 

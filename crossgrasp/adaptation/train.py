@@ -3,7 +3,7 @@
 The pieces live in their own modules: the losses in `crossgrasp.adaptation.losses`, the training requests (finger key
 points by FK, `sample_requests`, the `RequestPool`) in `crossgrasp.adaptation.requests`, the contact requests L_self is
 evaluated on in `crossgrasp.adaptation.contacts`. This module holds the recipe (`TrainSettings`), the loop
-(`train_adapter`) and its command line.
+(`train_adapter`).
 
 L_self schedule and cost. `kin.self_collision` forward + backward costs 1-1.5 ms per sample on one core, and one
 L_self step (16 contact requests: their FK, an extra adapter forward/backward, L_self and an optimizer step) measured
@@ -39,8 +39,7 @@ the RNG state, history and settings are written atomically every `checkpoint_eve
 `resume=True` an existing file is continued from its step (an interrupted run therefore ends at the same step count
 and, everything random being restored, with the same weights as an uninterrupted one).
 
-Command line: ``python -m crossgrasp.adaptation.train --hand shadow`` (see `build_parser`), or ``crossgrasp transfer``
-with a recipe of `recipes/transfer/`.
+From the command line: ``crossgrasp transfer --hand shadow`` with a recipe of `recipes/transfer/`.
 
 Example:
     >>> from crossgrasp.hands import load_hand
@@ -51,7 +50,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import os
@@ -75,6 +73,7 @@ from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.losses import point_error, point_loss, self_collision_loss
 from crossgrasp.adaptation.requests import FingerKeyPoints, RequestPool, Requests, cat_requests, sample_requests
+from crossgrasp.config import setting
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
 
@@ -87,11 +86,9 @@ __all__ = [
     "Requests",
     "TrainSettings",
     "adapter_meta",
-    "build_parser",
     "cat_requests",
     "contact_requests",
     "find_contact_starts",
-    "main",
     "new_adapter",
     "point_error",
     "sample_requests",
@@ -106,23 +103,27 @@ logger = logging.getLogger(__name__)
 class TrainSettings:
     """Training recipe (one line each; `train_adapter`'s keyword arguments of the same names)."""
 
-    updates: int = 50_000  # optimiser steps
-    batch: int = 96  # samples per step (L_point)
-    lr: float = 3e-3  # Adam learning rate at the start
-    lr_final: float = 1e-5  # cosine-decayed to this at `updates`
-    weight_decay: float = 0.0  # AdamW decoupled weight decay
-    self_collision_weight: float = 1.0  # w in L = L_point + w L_self (the paper: 1)
-    self_collision_every: int = 20  # evaluate L_self every N updates (0: never)
-    self_collision_batch: int = 16  # ... on this many contact requests, added to that update's batch
-    contact_bank: int = 256  # contact cases searched once at the start (`find_contact_starts`)
-    self_collision_optimizer: str = "separate"  # "separate": L_self steps with their own Adam state; "shared": one
-    reachable_fraction: float = 0.75  # reachable requests in a batch; the rest policy-like
-    policy_weight: float = 0.1  # weight of a policy-like request's L_point relative to a reachable one's
-    max_joint: float = 0.025  # per-step joint bound (rad) of dj_true and of the adapter output
-    max_keypoint: float = 0.005  # policy's per-step key point bound (m)
-    grad_clip: float = 0.0  # gradient norm clip on the normalised-unit loss gradient (0: none)
-    sample_reuse: int = 8  # each request is used this often on average (`RequestPool`); 1: a fresh batch per update
-    pool_batches: int = 16  # the request pool holds this many batches
+    updates: int = setting(50_000, ge=1)  # optimiser steps
+    batch: int = setting(96, ge=1)  # samples per step (L_point)
+    lr: float = setting(3e-3, gt=0)  # Adam learning rate at the start
+    lr_final: float = setting(1e-5, ge=0)  # cosine-decayed to this at `updates`
+    weight_decay: float = setting(0.0, ge=0)  # AdamW decoupled weight decay
+    self_collision_weight: float = setting(1.0, ge=0)  # w in L = L_point + w L_self (the paper: 1)
+    self_collision_every: int = setting(20, ge=0)  # evaluate L_self every N updates (0: never)
+    self_collision_batch: int = setting(16, ge=1)  # ... on this many contact requests, added to that update's batch
+    contact_bank: int = setting(256, ge=0)  # contact cases searched once at the start (`find_contact_starts`)
+    self_collision_optimizer: str = setting(
+        "separate", choices=("separate", "shared")
+    )  # "separate": L_self steps with their own Adam state; "shared": one
+    reachable_fraction: float = setting(0.75, ge=0, le=1)  # reachable requests in a batch; the rest policy-like
+    policy_weight: float = setting(0.1, ge=0)  # weight of a policy-like request's L_point relative to a reachable one's
+    max_joint: float = setting(0.025, gt=0)  # per-step joint bound (rad) of dj_true and of the adapter output
+    max_keypoint: float = setting(0.005, gt=0)  # policy's per-step key point bound (m)
+    grad_clip: float = setting(0.0, ge=0)  # gradient norm clip on the normalised-unit loss gradient (0: none)
+    sample_reuse: int = setting(
+        8, ge=1
+    )  # each request is used this often on average (`RequestPool`); 1: a fresh batch per update
+    pool_batches: int = setting(16, ge=1)  # the request pool holds this many batches
     seed: int = 0  # model init and sampling
 
     def lr_at(self, step: int) -> float:
@@ -418,68 +419,6 @@ def train_adapter(
     return adapter.eval(), history
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The `python -m crossgrasp.adaptation.train` command line."""
-    parser = argparse.ArgumentParser(
-        prog="python -m crossgrasp.adaptation.train",
-        description="Train a LearnedAdapter for one hand (resumable) and save it with save_adapter.",
-    )
-    parser.add_argument("--hand", required=True, help="a shipped hand name or a hand YAML path")
-    parser.add_argument("--updates", type=int, default=50_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", help="adapter file to write (default: checkpoints/adapters/<hand>.pt)")
-    parser.add_argument("--checkpoint", help="training state (default: runs/adapters/<hand>.train.pt)")
-    parser.add_argument("--checkpoint-every-s", type=float, default=120.0)
-    parser.add_argument("--no-resume", action="store_true", help="start afresh even if the training state exists")
-    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="another TrainSettings field, e.g. --set batch=256 --set self_collision_every=5",
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Train and save one adapter; returns the exit status."""
-    import json
-
-    from crossgrasp.adaptation.checkpoint import save_adapter
-    from crossgrasp.hands.registry import load_hand
-
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    torch.set_num_threads(args.threads)
-    spec = load_hand(args.hand)
-    types = {f.name: f.type for f in fields(TrainSettings)}
-    recipe: dict[str, Any] = {}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep or name not in types:
-            raise SystemExit(f"--set expects NAME=VALUE with NAME one of {sorted(types)}, got {item!r}")
-        recipe[name] = json.loads(value) if types[name] not in ("str", str) else value
-    out = args.out or os.path.join("checkpoints", "adapters", f"{spec.name}.pt")
-    ckpt = args.checkpoint or os.path.join("runs", "adapters", f"{spec.name}.train.pt")
-    wall = time.perf_counter()
-    adapter, _ = train_adapter(
-        spec,
-        updates=args.updates,
-        seed=args.seed,
-        checkpoint=ckpt,
-        checkpoint_every_s=args.checkpoint_every_s,
-        resume=not args.no_resume,
-        progress=not args.quiet,
-        **recipe,
-    )
-    meta = adapter_meta(ckpt, this_run_wall_seconds=time.perf_counter() - wall, threads=args.threads)
-    save_adapter(out, adapter, meta)
-    logger.info("wrote %s (%d updates, %.0f s of training)", out, meta["updates"], meta["train_seconds"])
-    return 0
-
-
 def adapter_meta(checkpoint: str | os.PathLike, **extra: Any) -> dict[str, Any]:
     """The meta data an adapter file records, from its training checkpoint: hand, updates, train_seconds,
     contact_bank (the search's found / candidates / seconds), settings (every `TrainSettings` field), final (the last
@@ -498,7 +437,3 @@ def adapter_meta(checkpoint: str | os.PathLike, **extra: Any) -> dict[str, Any]:
         "final": {k: v[-1] for k, v in train["history"].items() if v},
         **extra,
     }
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

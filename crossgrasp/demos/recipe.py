@@ -1,8 +1,14 @@
 """Synthesis recipes (`recipes/synth/*.yaml`): every setting of a `crossgrasp synth` run in one file.
 
-Sections: ``hand``, ``objects`` (``set``; ``every``: take every n-th object of the set; ``limit``: then the first n), ``synth`` (`SynthConfig` fields), ``select`` (`SynthOptions`
-fields other than ``synth``/``sim``/``seed``), ``seed``, ``workers``, ``out`` (the store's root). Unknown sections or
-fields are refused with the valid names.
+Sections: ``hand``, ``objects`` (``set``; ``every``: take every n-th object of the set; ``limit``: then the first n),
+``synth`` (`SynthConfig`), ``select`` (the `SynthOptions` of the run: how many grasps per object, rounds, the Q1
+threshold), ``sim`` (`SimConfig`: the physics and the lift test that validates each grasp), ``seed``, ``workers``,
+``out`` (the store's root). Read by `crossgrasp.config.load_config`: unknown keys, wrong types and values out of range
+are refused before any work starts.
+
+Example:
+    >>> load_synth_recipe(hand="shadow", overrides=["objects.limit=2"]).limit
+    2
 """
 
 from __future__ import annotations
@@ -10,21 +16,53 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import yaml
-
+from crossgrasp.config import load_config, recipe_path, setting
 from crossgrasp.demos.pipeline import SynthOptions
 from crossgrasp.demos.synthesis import SynthConfig
+from crossgrasp.sim.world import SimConfig
 
-__all__ = ["RECIPES", "SynthRecipe", "load_synth_recipe", "recipe_objects"]
+__all__ = ["SynthRecipe", "SynthRecipeConfig", "load_synth_recipe", "recipe_objects"]
 
-RECIPES = Path(__file__).resolve().parent.parent.parent / "recipes" / "synth"
 
-_SECTIONS = {"hand", "objects", "synth", "select", "seed", "workers", "out"}
+@dataclasses.dataclass(frozen=True)
+class ObjectSelection:
+    """Which objects a run synthesises for: every `every`-th object of `set`, then the first `limit` of those."""
+
+    set: str = "train"
+    every: int = setting(1, ge=1)
+    limit: int | None = setting(None, ge=0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SelectSettings:
+    """`SynthOptions` fields of a run (the optimiser, the physics and the seed are sections of their own)."""
+
+    grasps_per_object: int = setting(10, ge=1)
+    max_rounds: int = setting(3, ge=1)
+    max_validate: int = setting(12, ge=1)
+    max_energy: float | None = None
+    give_up_after: int | None = setting(12, ge=1)
+    geometric_filter: bool = True
+    min_q1: float = setting(0.04, ge=0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthRecipeConfig:
+    """A synthesis recipe as written (see the module docstring)."""
+
+    hand: str = "shadow"
+    objects: ObjectSelection = dataclasses.field(default_factory=ObjectSelection)
+    synth: SynthConfig = dataclasses.field(default_factory=SynthConfig)
+    select: SelectSettings = dataclasses.field(default_factory=SelectSettings)
+    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
+    seed: int = 0
+    workers: int = setting(1, ge=1)
+    out: str = "data/grasps"
 
 
 @dataclasses.dataclass(frozen=True)
 class SynthRecipe:
-    """A parsed synthesis recipe."""
+    """A parsed synthesis recipe, as the pipeline takes it."""
 
     path: Path
     hand: str
@@ -36,53 +74,27 @@ class SynthRecipe:
     out: Path
 
 
-def _fields(cls, data: dict, where: str) -> dict:
-    valid = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - valid
-    if unknown:
-        raise ValueError(f"{where}: unknown settings {sorted(unknown)}; valid: {sorted(valid)}")
-    return data
+def load_synth_recipe(
+    path: str | Path | None = None, *, hand: str | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> SynthRecipe:
+    """Read a recipe; without `path`, ``synth/<hand>`` if it is shipped, else ``synth/default`` (`hand` then sets
+    the recipe's hand unless an override does).
 
-
-def load_synth_recipe(path: str | Path | None = None, *, hand: str | None = None) -> SynthRecipe:
-    """Read a recipe; without `path`, ``recipes/synth/<hand>.yaml`` if it exists, else ``default.yaml``."""
+    Raises:
+        crossgrasp.config.ConfigError: the recipe or an override does not fit `SynthRecipeConfig`.
+    """
     if path is None:
-        own = RECIPES / f"{hand}.yaml" if hand else None
-        path = own if own is not None and own.exists() else RECIPES / "default.yaml"
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"recipe {path} not found; the shipped ones are in {RECIPES}")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a recipe is a mapping of sections, got {type(data).__name__}")
-    unknown = set(data) - _SECTIONS
-    if unknown:
-        raise ValueError(f"{path}: unknown sections {sorted(unknown)}; valid: {sorted(_SECTIONS)}")
-    objects = data.get("objects") or {}
-    bad = set(objects) - {"set", "every", "limit"}
-    if bad:
-        raise ValueError(f"{path}: unknown settings {sorted(bad)} in 'objects'; valid: every, limit, set")
-    select = dict(data.get("select") or {})
-    for banned in ("synth", "sim", "seed"):
-        if banned in select:
-            raise ValueError(f"{path}: 'select.{banned}' belongs in its own section")
-    synth = SynthConfig(**_fields(SynthConfig, dict(data.get("synth") or {}), f"{path}: synth"))
-    for k in ("init_distance", "init_closure"):
-        if isinstance(getattr(synth, k), list):
-            synth = dataclasses.replace(synth, **{k: tuple(getattr(synth, k))})
-    options = SynthOptions(
-        synth=synth, seed=int(data.get("seed", 0)), **_fields(SynthOptions, select, f"{path}: select")
-    )
+        from crossgrasp.config import list_recipes
+
+        path = f"synth/{hand}" if hand in list_recipes("synth") else "synth/default"
+    file = recipe_path(path, "synth")
+    pre = [f"hand={hand}"] if hand is not None else []
+    cfg = load_config(SynthRecipeConfig, file, [*pre, *overrides])
+    options = SynthOptions(synth=cfg.synth, seed=cfg.seed, sim=cfg.sim, **dataclasses.asdict(cfg.select))
     return SynthRecipe(
-        path=path,
-        hand=str(data.get("hand", hand or "shadow")),
-        objects=str(objects.get("set", "train")),
-        limit=objects.get("limit"),
-        every=int(objects.get("every", 1)),
-        options=options,
-        workers=int(data.get("workers", 1)),
-        out=Path(data.get("out", "data/grasps")),
-    )
+        path=file, hand=cfg.hand, objects=cfg.objects.set, limit=cfg.objects.limit, every=cfg.objects.every,
+        options=options, workers=cfg.workers, out=Path(cfg.out),
+    )  # fmt: skip
 
 
 def recipe_objects(recipe: SynthRecipe, *, set_name: str | None = None, limit: int | None = None):
