@@ -50,11 +50,12 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 from pykdtree.kdtree import KDTree
+
+from crossgrasp.geometry.ibs_types import BACKENDS, IBS, IBSConfig
 
 __all__ = [
     "BACKENDS",
@@ -67,112 +68,7 @@ __all__ = [
     "ibs_features",
 ]
 
-BACKENDS = ("numba", "pykdtree")
 _OFFSETS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
-
-
-@dataclasses.dataclass(frozen=True)
-class IBSConfig:
-    """IBS sampling parameters (defaults: the paper's, in metres).
-
-    Attributes:
-        radius: the sampling sphere around the palm centre (m).
-        v: half-cells per side: the grid has 2v + 1 cells per axis, spacing radius / v.
-        threshold: a cell centre is a candidate when |d_hand - d_scene| <= threshold x spacing.
-        num_points: the output is resampled to this many points.
-        refine_steps: closed-form steps toward the bisector (the paper: one; 0 keeps the cell centres).
-        max_inside_depth: candidates deeper than this x spacing inside the scene or the hand are dropped (needs normals).
-        coarsest_stride: stride (in cells, a power of 2) of the first grid evaluated; 0 picks the largest <= v / 2.
-        prune_eps: "pykdtree" backend: cells at strides >= 4 are pruned with (1 + prune_eps)-approximate nearest
-            neighbours (interval bounds keep the pruning exact); the candidates are always decided with exact
-            distances. 0 makes every query exact.
-        prune_slack: "numba" backend: cells at strides >= 2 are pruned with nearest neighbours at most prune_slack x
-            spacing too far (interval bounds keep the pruning exact); the candidates are decided with exact distances.
-        backend: "numba" (compiled hint-seeded BVH queries, `crossgrasp.geometry.ibs_kernels`; the default) or
-            "pykdtree" (the reference path: pykdtree queries and numpy). Both give the same candidate set.
-    """
-
-    radius: float = 0.18
-    v: int = 20
-    threshold: float = 1.0
-    num_points: int = 4096
-    refine_steps: int = 1
-    max_inside_depth: float = 1.0
-    coarsest_stride: int = 0
-    prune_eps: float = 0.5
-    prune_slack: float = 0.25
-    backend: str = "numba"
-
-    def __post_init__(self) -> None:
-        problems = []
-        if not (self.radius > 0 and math.isfinite(self.radius)):
-            problems.append(f"radius must be a positive finite length in metres, got {self.radius!r}")
-        if self.v < 1:
-            problems.append(f"v must be >= 1 half-cells per side, got {self.v!r}")
-        if not self.threshold > 0:
-            problems.append(f"threshold must be > 0 (in cells), got {self.threshold!r}")
-        if self.num_points < 1:
-            problems.append(f"num_points must be >= 1, got {self.num_points!r}")
-        if self.refine_steps < 0:
-            problems.append(f"refine_steps must be >= 0, got {self.refine_steps!r}")
-        if not self.prune_eps >= 0:
-            problems.append(f"prune_eps must be >= 0, got {self.prune_eps!r}")
-        if not (self.prune_slack >= 0 and math.isfinite(self.prune_slack)):
-            problems.append(f"prune_slack must be a finite number >= 0 (in cells), got {self.prune_slack!r}")
-        if self.backend not in BACKENDS:
-            problems.append(f"backend must be one of {BACKENDS}, got {self.backend!r}")
-        if self.coarsest_stride < 0 or (self.coarsest_stride & (self.coarsest_stride - 1)):
-            problems.append(f"coarsest_stride must be 0 (automatic) or a power of 2, got {self.coarsest_stride!r}")
-        if problems:
-            raise ValueError("invalid IBSConfig: " + "; ".join(problems))
-
-    @property
-    def spacing(self) -> float:
-        """Cell spacing h (m)."""
-        return self.radius / self.v
-
-    @property
-    def stride(self) -> int:
-        """The coarsest stride actually used."""
-        if self.coarsest_stride:
-            return self.coarsest_stride
-        s = 1
-        while s * 2 <= self.v / 2:
-            s *= 2
-        return s
-
-
-@dataclasses.dataclass
-class IBS:
-    """A sampled IBS (all arrays have `num_points` rows; rows are meaningless when `valid` is False).
-
-    Attributes:
-        points: (n, 3) positions.
-        d_hand, d_scene: (n,) distances to the nearest hand and scene point.
-        hand_index, scene_index: (n,) indices of those nearest points in the input clouds.
-        u_hand, u_scene: (n, 3) unit vectors from each point toward its nearest hand / scene point.
-        count: distinct IBS points found before resampling (0 when there is none).
-        evaluated: cell centres whose distances were computed (the cost measure of the narrow band).
-        valid: False when no IBS point exists in the sphere (the hand far from everything, or an empty cloud): every
-            array is then zero-filled, which is the documented padding.
-    """
-
-    points: np.ndarray
-    d_hand: np.ndarray
-    d_scene: np.ndarray
-    hand_index: np.ndarray
-    scene_index: np.ndarray
-    u_hand: np.ndarray
-    u_scene: np.ndarray
-    count: int
-    evaluated: int
-    valid: bool
-
-    @classmethod
-    def empty(cls, n: int, evaluated: int = 0) -> IBS:
-        z3, z1 = np.zeros((n, 3)), np.zeros(n)
-        zi = np.zeros(n, dtype=np.int64)
-        return cls(z3, z1, z1.copy(), zi, zi.copy(), z3.copy(), z3.copy(), 0, evaluated, False)
 
 
 def _check_cloud(name: str, pts: np.ndarray | None, normals: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -427,138 +323,6 @@ def _bisector_step(x: np.ndarray, a: np.ndarray, da: np.ndarray, b: np.ndarray, 
     return x + t[:, None] * u_far
 
 
-def ibs_dense_reference(
-    centre: np.ndarray,
-    hand_points: np.ndarray,
-    scene_points: np.ndarray,
-    config: IBSConfig | None = None,
-    *,
-    hand_normals: np.ndarray | None = None,
-    scene_normals: np.ndarray | None = None,
-    brute_force: bool = True,
-    seed: int = 0,
-) -> IBS:
-    """The same IBS from every cell of the dense grid inside the sphere (no pruning), for tests and benchmarks.
-
-    With `brute_force` the nearest neighbours come from exhaustive distance computation (chunked), otherwise from the
-    same KD-trees as `IBSSampler`. The candidate set before refinement equals the narrow band's exactly.
-    """
-    cfg = config or IBSConfig()
-    hand_points, hand_normals = _check_cloud("hand_points", hand_points, hand_normals)
-    scene_points, scene_normals = _check_cloud("scene_points", scene_points, scene_normals)
-    centre = np.asarray(centre, dtype=np.float64).reshape(3)
-    hand, scene = _Cloud(hand_points, hand_normals), _Cloud(scene_points, scene_normals)
-    if brute_force:
-        hand.query = lambda x, eps=0.0, c=hand: _brute_nn(x, c.pts)  # type: ignore[method-assign]
-        scene.query = lambda x, eps=0.0, c=scene: _brute_nn(x, c.pts)  # type: ignore[method-assign]
-    r = np.arange(-cfg.v, cfg.v + 1)
-    idx = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
-    idx = idx[np.linalg.norm(idx, axis=1) <= cfg.v]
-    x, dh, ih, ds, is_ = _evaluate(centre, idx, cfg.spacing, hand, scene)
-    c = np.abs(dh - ds) <= cfg.threshold * cfg.spacing
-    cand = _drop_inside((x[c], dh[c], ih[c], ds[c], is_[c]), hand, scene, cfg)
-    if cand is None:
-        return IBS.empty(cfg.num_points, len(idx))
-    x, dh, ih, ds, is_ = cand
-    for _ in range(cfg.refine_steps):
-        x = _bisector_step(x, hand.pts[ih], dh, scene.pts[is_], ds)
-        dh, ih = hand.query(x)
-        ds, is_ = scene.query(x)
-    return _resample(x, dh, ih, ds, is_, hand, scene, cfg, np.random.default_rng(seed), len(idx))
-
-
-def _brute_nn(x: np.ndarray, pts: np.ndarray, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
-    d = np.empty(len(x))
-    i = np.empty(len(x), dtype=np.int64)
-    p2 = np.einsum("ij,ij->i", pts, pts)
-    for s in range(0, len(x), chunk):
-        q = x[s : s + chunk]
-        d2 = np.einsum("ij,ij->i", q, q)[:, None] - 2 * q @ pts.T + p2[None]
-        j = np.argmin(d2, axis=1)
-        i[s : s + chunk] = j
-        d[s : s + chunk] = np.linalg.norm(q - pts[j], axis=1)
-    return d, i
-
-
-def ibs_feature_dim(num_components: int, unit_vectors: bool = False) -> int:
-    """Channels per IBS point: xyz, d_s, d_g, b_s, one-hot c_g (K+1), a_g, and optionally the two unit vectors."""
-    return 3 + 3 + num_components + 1 + (6 if unit_vectors else 0)
-
-
-def ibs_features(
-    ibs: IBS,
-    palm_frame: np.ndarray,
-    hand_component: np.ndarray,
-    hand_side: np.ndarray,
-    scene_is_object: np.ndarray,
-    num_components: int,
-    *,
-    unit_vectors: bool = False,
-) -> np.ndarray:
-    """(n, F) per-point features of the paper, F = `ibs_feature_dim(num_components, unit_vectors)`.
-
-    Columns: xyz in the palm frame (3; origin the palm centre, axes the hand's), d_s, d_g, b_s (the nearest scene point
-    is on the object), one-hot c_g over the K+1 components of the nearest hand point, a_g (its rest-pose normal . d_up),
-    then optionally the unit vectors toward the nearest hand and scene points, in the palm frame (6).
-    All zeros when `ibs.valid` is False.
-
-    Args:
-        palm_frame: (4, 4) the palm frame in the points' frame.
-        hand_component: (Nh,) component id of each hand point (0 = palm, k = finger k).
-        hand_side: (Nh,) a_g of each hand point.
-        scene_is_object: (Ns,) bool per scene point.
-    """
-    n = len(ibs.points)
-    out = np.zeros((n, ibs_feature_dim(num_components, unit_vectors)), dtype=np.float32)
-    if not ibs.valid:
-        return out
-    R, t = palm_frame[:3, :3], palm_frame[:3, 3]
-    out[:, 0:3] = (ibs.points - t) @ R
-    out[:, 3] = ibs.d_scene
-    out[:, 4] = ibs.d_hand
-    out[:, 5] = np.asarray(scene_is_object)[ibs.scene_index]
-    comp = np.asarray(hand_component)[ibs.hand_index]
-    out[np.arange(n), 6 + comp] = 1.0
-    out[:, 6 + num_components] = np.asarray(hand_side)[ibs.hand_index]
-    if unit_vectors:
-        c = 7 + num_components
-        out[:, c : c + 3] = ibs.u_hand @ R
-        out[:, c + 3 : c + 6] = ibs.u_scene @ R
-    return out
-
-
-def ibs_contacts(
-    ibs: IBS,
-    hand_component: np.ndarray,
-    hand_side: np.ndarray,
-    scene_is_object: np.ndarray,
-    num_components: int,
-    *,
-    scene_normals: np.ndarray | None = None,
-    near_distance: float = 0.005,
-    min_inside: int = 3,
-    inside_cos: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-component near-contact, inner near-contact counts (K+1,) and collision flags (K+1,) of the reward.
-
-    A near-contact is an IBS point closer than `near_distance` to the object (its nearest scene point is on the object),
-    counted for the component of its nearest hand point; "inner" when that hand point's a_g > 0. A component collides
-    when more than `min_inside` of its near-contacts are inside the object: the object's normal at the nearest object
-    point . the unit vector toward it > `inside_cos` (needs `scene_normals`; without them no collision is reported).
-    Counted over the resampled points, as the predecessor did.
-    """
-    K1 = num_components
-    zeros = np.zeros(K1, dtype=np.int64)
-    if not ibs.valid:
-        return zeros, zeros.copy(), np.zeros(K1, dtype=bool)
-    on_obj = np.asarray(scene_is_object, dtype=bool)[ibs.scene_index]
-    near = on_obj & (ibs.d_scene < near_distance)
-    comp = np.asarray(hand_component)[ibs.hand_index]
-    inner = near & (np.asarray(hand_side)[ibs.hand_index] > 0)
-    n_near = np.bincount(comp[near], minlength=K1)
-    n_inner = np.bincount(comp[inner], minlength=K1)
-    if scene_normals is None:
-        return n_near, n_inner, np.zeros(K1, dtype=bool)
-    cos = np.einsum("ij,ij->i", np.asarray(scene_normals)[ibs.scene_index], ibs.u_scene)
-    n_inside = np.bincount(comp[near & (cos > inside_cos)], minlength=K1)
-    return n_near, n_inner, n_inside > min_inside
+# the features and the dense reference live in modules of their own; their names stay importable from here
+from crossgrasp.geometry.ibs_features import ibs_contacts, ibs_feature_dim, ibs_features  # noqa: E402
+from crossgrasp.geometry.ibs_reference import ibs_dense_reference  # noqa: E402
