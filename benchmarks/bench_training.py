@@ -8,12 +8,12 @@ Measured (each in the same process, one after another):
 - `frames_per_s`: a TorchRL collector over GraspEnv + the recipe's transform chain, the recipe's actor acting (no
   updates in between), `--frames` frames after a warm-up batch; with `workers` = 1 in this process, with 2 in two env
   processes (`MultiSyncCollector`).
-- `sac_updates_per_s`: `Trainer.update` (SACLoss + SoftUpdate + 3 optimisers) at the recipe's batch size on the
-  replay filled by the collection above (adapter updates excluded); `adapter_updates_per_s`: the co-trained adapter's
-  update alone.
+- `sac_updates_per_s`: `crossgrasp.training.loop.sac_update` (SACLoss + SoftUpdate + 3 optimisers) at the recipe's
+  batch size on the replay filled by the collection above (adapter updates excluded); `adapter_updates_per_s`: the
+  co-trained adapter's update alone.
 - `transition_kib`: one stored transition (the replay's keys), and `replay_gib` = that x (env + demo capacity).
 - `train frames/s, one process (estimated)`: collection and the recipe's updates (SAC and adapter) alternating in
-  one process, from the rates above; then measured, as `Trainer.run` for `--train-frames` frames (its
+  one process, from the rates above; then measured, as `crossgrasp.training.train` for `--train-frames` frames (its
   `train_seconds`, which leaves out construction and the final checkpoint): in process (`collector.sync: true`,
   one worker) and with one asynchronous env process beside the learner (`collector.sync: false`).
 """
@@ -21,6 +21,7 @@ Measured (each in the same process, one after another):
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 from pathlib import Path
@@ -31,9 +32,26 @@ from common import machine_info, report
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def collect_rate(trainer, frames: int) -> tuple[float, object]:
-    """Frames per second of `trainer`'s collector (first batch untimed), and the data collected."""
-    collector = trainer.make_collector(frames + trainer.cfg.collector.frames_per_batch)
+def make_collector(run, total_frames: int):
+    """The recipe's collector for `run` (as `crossgrasp.training.train` builds it): in process over the run's own env
+    with one worker, else in `collector.workers` env processes, each its own seed."""
+    from crossgrasp.training.collector import make_collector as make
+    from crossgrasp.training.env import make_worker_env
+
+    cfg, c = run.config, run.config.collector
+    if c.workers == 1 and c.backend == "local" and c.sync:
+        factories = [lambda: run.env]
+    else:
+        factories = [
+            functools.partial(make_worker_env, os.getpid(), cfg, run.objects, cfg.seed + 1000 + i, run.adapter_module)
+            for i in range(c.workers)
+        ]
+    return make(c, run.actor, factories, total_frames=total_frames, init_random_frames=cfg.sac.init_random_frames)
+
+
+def collect_rate(run, frames: int) -> tuple[float, object]:
+    """Frames per second of `run`'s collector (first batch untimed), and the data collected."""
+    collector = make_collector(run, frames + run.config.collector.frames_per_batch)
     it = iter(collector)
     batches = [next(it)]  # warm-up: env construction in workers, first IBS compile
     t0 = time.perf_counter()
@@ -58,50 +76,52 @@ def main() -> None:
     ap.add_argument("overrides", nargs="*", help="section.field=value recipe overrides")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    from crossgrasp.training import build_run, load_train_config, stored_keys, train
+    from crossgrasp.training.loop import sac_update
     from crossgrasp.training.replay import transition_bytes
-    from crossgrasp.training import Trainer, load_train_config
 
     out = Path(os.environ.get("TMPDIR", "/tmp")) / "bench_training"
     base = [f"checkpoint.out={out}", "demos.episodes=0", "eval.every_frames=0", "log.wandb=false",
             "collector.frames_per_batch=100", "sac.init_random_frames=0", *args.overrides]  # fmt: skip
     cfg = load_train_config(args.recipe, base)
     rows = []
-    trainer = Trainer(cfg)
-    rate1, data = collect_rate(trainer, args.frames)
+    run = build_run(cfg)
+    rate1, data = collect_rate(run, args.frames)
     rows.append({"what": "env frames/s, 1 worker (in process)", "value": rate1})
-    trainer2 = Trainer(load_train_config(args.recipe, [*base, "collector.workers=2"]))
-    rate2, _ = collect_rate(trainer2, args.frames)
+    run2 = build_run(load_train_config(args.recipe, [*base, "collector.workers=2"]))
+    rate2, _ = collect_rate(run2, args.frames)
     rows.append({"what": "env frames/s, 2 env processes", "value": rate2})
-    del trainer2
+    del run2
 
-    trainer.replay.extend(data.select(*trainer.keys))
-    trainer.counters["frames"] = len(data)
-    trainer.counters["adapter_updates"] = 10**9  # SAC alone
+    run.replay.extend(data.select(*stored_keys()))
+    counters = run.state.counters
+    counters["frames"] = len(data)
+    counters["adapter_updates"] = 10**9  # SAC alone
     for _ in range(3):
-        trainer.update()
+        sac_update(run)
     t0 = time.perf_counter()
     for _ in range(args.updates):
-        trainer.update()
+        sac_update(run)
     sac = args.updates / (time.perf_counter() - t0)
     rows.append({"what": f"SAC updates/s (batch {cfg.sac.batch_size})", "value": sac})
     ada = float("nan")
-    if trainer.cotrain is not None:
-        batch = trainer.replay.sample(cfg.sac.batch_size)
+    if run.cotrain is not None:
+        batch = run.replay.sample(cfg.sac.batch_size)
         for _ in range(3):
-            trainer.cotrain.update(batch)
+            run.cotrain.update(batch)
         t0 = time.perf_counter()
         for _ in range(args.updates * 2):
-            trainer.cotrain.update(batch)
+            run.cotrain.update(batch)
         ada = 2 * args.updates / (time.perf_counter() - t0)
-        rows.append({"what": f"adapter updates/s (batch {trainer.cotrain.cfg.batch})", "value": ada})
-    kib = transition_bytes(trainer.replay.env.storage[: len(data)]) / 1024
+        rows.append({"what": f"adapter updates/s (batch {run.cotrain.cfg.batch})", "value": ada})
+    kib = transition_bytes(run.replay.env.storage[: len(data)]) / 1024
     rows.append({"what": "KiB per stored transition", "value": kib})
     gib = kib * (cfg.replay.env_capacity + cfg.replay.demo_capacity) / 2**20
     rows.append(
         {"what": f"replay at capacity ({cfg.replay.env_capacity} + {cfg.replay.demo_capacity}), GiB", "value": gib}
     )
     per_frame = 1 / rate1 + cfg.sac.updates_per_frame / sac
-    if trainer.cotrain is not None and cfg.adapter.trained:
+    if run.cotrain is not None and cfg.adapter.trained:
         per_frame += cfg.adapter.updates_per_frame / ada
     rows.append({"what": "train frames/s, one process (estimated)", "value": 1 / per_frame})
     if args.train_frames:
@@ -112,8 +132,7 @@ def main() -> None:
             run_cfg = load_train_config(
                 args.recipe, [*base, *extra, f"collector.total_frames={args.train_frames}", f"checkpoint.out={out}_run"]
             )
-            t = Trainer(run_cfg)
-            res = t.run()
+            res = train(build_run(run_cfg))
             rows.append({"what": f"train frames/s, {label} (measured)", "value": res["frames"] / res["train_seconds"]})
             rows.append(
                 {"what": f"  SAC updates/s during it ({label})", "value": res["updates"] / res["train_seconds"]}
@@ -122,7 +141,7 @@ def main() -> None:
         recipe=str(Path(args.recipe).relative_to(ROOT)) if Path(args.recipe).is_relative_to(ROOT) else args.recipe,
         overrides=args.overrides, frames=args.frames, updates=args.updates, learner_threads=args.threads,
         train_frames=args.train_frames,
-        ibs=f"v={cfg.observation.ibs_v}, n={cfg.observation.ibs_points}",
+        ibs=f"v={cfg.observation.ibs.v}, n={cfg.observation.ibs.num_points}",
     )  # fmt: skip
     report(meta, "training", rows, [("what", "measure", "{}"), ("value", "value", "{:.3g}")], args.json)
 

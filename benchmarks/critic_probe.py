@@ -13,8 +13,9 @@ whenever allowed) and to -1 (never stop). A critic that is right where episodes 
 reward and Q(stop = +1) > Q(stop = -1) where stopping paid.
 
 `--fit N` first trains the critic alone for N updates on the run's replay (batches of `sac.batch_size`, the share
-`--terminal-share` of each buffer's part drawn from its terminal transitions, `DemoSeededReplay.sample`), then
-probes again: does the critic's error at the stops come from how rarely it sees them?
+`--terminal-share` of each buffer's part drawn from its terminal transitions: the replay is built with
+`sac.terminal_share`, `DemoSeededReplay.sample`), then probes again: does the critic's error at the stops come from how
+rarely it sees them?
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def probe(trainer, name: str, n: int = 64) -> dict:
+def probe(run, name: str, n: int = 64) -> dict:
+    """The figures of the module docstring for buffer `name` ("env" or "demo") of `run` (a `TrainingRun`)."""
     import torch
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    buf = getattr(trainer.replay, name)
+    buf = getattr(run.replay, name)
     size = len(buf)
     stored = buf.storage[:size].select("action", ("next", "reward"), ("next", "terminated"))
     action, reward = stored["action"], stored["next", "reward"].reshape(size)
@@ -50,14 +52,14 @@ def probe(trainer, name: str, n: int = 64) -> dict:
         "stop_reward_mean": float(reward[stopped].mean()) if stopped.any() else None,
         "stops_reward_over_100": float((reward[stopped] > 100).float().mean()) if stopped.any() else None,
     }
-    loss = trainer.loss
+    loss = run.loss
     for label, idx in sets.items():
         if not len(idx):
             continue
         batch = buf.storage[idx]
         obs = batch.exclude("action", "loc", "scale", "sample_log_prob", "next")
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            act = trainer.actor(obs.clone()).get("action")
+            act = run.actor(obs.clone()).get("action")
             qs = {}
             for key, a in (("q_data_action", batch["action"]), ("q_stop_plus", act), ("q_stop_minus", act)):
                 a = a.clone()
@@ -91,23 +93,27 @@ def main() -> None:
     import torch
     from tqdm import tqdm
 
-    from crossgrasp.training import Trainer, load_train_config
+    from crossgrasp.training import build_run, load_train_config
 
     torch.set_num_threads(1)
-    overrides = [f"checkpoint.out={args.run}", f"demos.from_replay={args.demos}", "sac.bc_updates=0", "log.wandb=false"]
-    trainer = Trainer(load_train_config(args.recipe, overrides))
-    trainer.load()
-    result = {"run": str(args.run), "frames": trainer.counters["frames"], "updates": trainer.counters["updates"]}
-    result["before"] = {name: probe(trainer, name) for name in ("env", "demo")}
+    overrides = [
+        f"checkpoint.out={args.run}", f"demos.from_replay={args.demos}", "sac.bc_updates=0", "log.wandb=false",
+        f"sac.terminal_share={args.terminal_share}",
+    ]  # fmt: skip
+    run = build_run(load_train_config(args.recipe, overrides))
+    run.state.load(run)
+    counters = run.state.counters
+    result = {"run": str(args.run), "frames": counters["frames"], "updates": counters["updates"]}
+    result["before"] = {name: probe(run, name) for name in ("env", "demo")}
     if args.fit:
-        opt, t0, losses = trainer.optim["critic"], time.perf_counter(), []
+        opt, t0, losses = run.optim["critic"], time.perf_counter(), []
         for _ in tqdm(range(args.fit), desc="critic fit"):
-            batch = trainer.replay.sample(trainer.cfg.sac.batch_size, terminal_share=args.terminal_share)
-            loss, _ = trainer.loss.qvalue_v2_loss(batch)
+            batch = run.replay.sample(run.config.sac.batch_size)  # stratified by sac.terminal_share
+            loss, _ = run.loss.qvalue_v2_loss(batch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            trainer.updater.step()
+            run.updater.step()
             losses.append(float(loss.detach()))
         result["fit"] = {
             "updates": args.fit,
@@ -116,7 +122,7 @@ def main() -> None:
             "loss_first_50": sum(losses[:50]) / min(50, len(losses)),
             "loss_last_50": sum(losses[-50:]) / min(50, len(losses)),
         }
-        result["after"] = {name: probe(trainer, name) for name in ("env", "demo")}
+        result["after"] = {name: probe(run, name) for name in ("env", "demo")}
     text = json.dumps(result, indent=1)
     print(text)
     if args.out:

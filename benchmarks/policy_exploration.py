@@ -37,18 +37,17 @@ def main() -> None:
 
     from crossgrasp import keys
     from crossgrasp.adaptation.checkpoint import load_adapter
-    from crossgrasp.training.replay import DemoSeededReplay
-    from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.hands import load_hand
     from crossgrasp.training import load_train_config
+    from crossgrasp.training.builders import make_objects
     from crossgrasp.training.env import make_train_env
     from crossgrasp.training.policy import load_policy
-    from crossgrasp.training.trainer import training_objects
+    from crossgrasp.training.replay import DemoSeededReplay
 
     torch.set_num_threads(1)
     cfg = load_train_config(args.recipe)
     spec = load_hand(cfg.hand)
-    objects = training_objects(cfg, spec)
+    objects = make_objects(cfg, spec)
     adapter = args.adapter or args.policy.parent / "adapter.pt"
     if not adapter.exists():
         adapter = ROOT / "checkpoints" / "policy" / "shadow_cpu" / "adapter.pt"
@@ -61,12 +60,12 @@ def main() -> None:
         rows = []
         for _ in range(args.episodes):
             with torch.no_grad(), set_exploration_type(mode):
-                tr = env.rollout(cfg.collector.max_steps, actor, break_when_any_done=True)
+                tr = env.rollout(cfg.env.max_steps, actor, break_when_any_done=True)
             nxt = tr["next"]
             rows.append(
                 {
                     "steps": len(tr),
-                    "touching_steps": int((nxt["reward"].squeeze(-1) > EnvConfig().step_penalty).sum()),
+                    "touching_steps": int((nxt["reward"].squeeze(-1) > cfg.env.step_penalty).sum()),
                     "stopped": bool(nxt[keys.STOPPED][-1]),
                     "success": bool(nxt[keys.SUCCESS][-1]),
                 }
@@ -81,7 +80,7 @@ def main() -> None:
             name, result[name]["stopped"], "of", args.episodes, "stopped;", result[name]["lifted"], "lifted", flush=True
         )
     if args.demos.exists():
-        src = DemoSeededReplay(env_capacity=1, demo_capacity=cfg.replay.demo_capacity, seed=0)
+        src = DemoSeededReplay(env_capacity=1, demo_capacity=cfg.replay.demo_capacity)
         src.load(args.demos, parts=("demo",))
         batch = src.demo.sample(256)
         actor = load_policy(args.policy, spec, example=batch[:1].clone())

@@ -158,6 +158,7 @@ def load_config(
         raise ConfigError(f"{where}a recipe is a mapping of settings, got {type(data).__name__}")
     base = OmegaConf.structured(schema)
     _writable(base)
+    _check_sections(schema, data, where)
     try:
         merged = OmegaConf.merge(base, OmegaConf.create(data))
     except OmegaConfBaseException as exc:
@@ -165,6 +166,7 @@ def load_config(
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not of the form key=value (e.g. seed=3 or sac.lr_actor=1e-3)")
+        _check_sections(schema, OmegaConf.to_container(OmegaConf.from_dotlist([item])), f"override {item!r}: ")
         try:
             merged = OmegaConf.merge(merged, OmegaConf.from_dotlist([item]))
         except OmegaConfBaseException as exc:
@@ -181,6 +183,20 @@ def load_config(
     except ConfigError as exc:
         raise ConfigError(where + str(exc)) from None
     return obj
+
+
+def _check_sections(schema, data: dict, where: str, prefix: str = "") -> None:
+    """A section (a nested dataclass) must be given a mapping: say so, naming it, before OmegaConf's merge error."""
+    if not dataclasses.is_dataclass(schema) or not isinstance(data, dict):
+        return
+    hints = typing.get_type_hints(schema)
+    for key, value in data.items():
+        tp = _strip_optional(hints.get(key))
+        if dataclasses.is_dataclass(tp):
+            if value is not None and not isinstance(value, dict):
+                valid = ", ".join(f.name for f in dataclasses.fields(tp))
+                raise ConfigError(f"{where}{prefix}{key}: a section (a mapping of {valid}), got {value!r}")
+            _check_sections(tp, value or {}, where, f"{prefix}{key}.")
 
 
 def _writable(node) -> None:
@@ -201,12 +217,12 @@ def _describe(exc, schema) -> str:
     from omegaconf.errors import ConfigKeyError, ValidationError
 
     key = getattr(exc, "full_key", None) or "?"
+    msg = str(exc).splitlines()[0]
     if isinstance(exc, ConfigKeyError):
         parent = _field_at(schema, str(key).split(".")[:-1])
         valid = [f.name for f in dataclasses.fields(parent)] if dataclasses.is_dataclass(parent) else []
         return f"unknown key {key!r}" + (f"; valid keys here: {', '.join(valid)}" if valid else "")
     if isinstance(exc, ValidationError):
-        msg = str(exc).splitlines()[0]
         kind = msg.rsplit(" to ", 1)[-1].rstrip(".") if "could not be converted to" in msg else None
         value = msg.split("'")[1] if msg.count("'") >= 2 else "?"
         want = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false", "String": "a string"}
@@ -255,7 +271,8 @@ def _build(cls, data: dict, prefix: str):
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
-        raise ConfigError(str(exc) if prefix == "" or prefix.rstrip(".") in str(exc) else f"{prefix}{exc}") from None
+        key = prefix.rstrip(".")
+        raise ConfigError(str(exc) if not key or key in str(exc) else f"{key}: {exc}") from None
 
 
 def _value(tp, value, key: str):

@@ -1,5 +1,13 @@
 from __future__ import annotations
 
+import os
+
+# torch picks its CPU kernels (AVX2 / AVX-512) by the machine; their rounding differs, and over an episode or a few
+# updates that changes trajectories. The suite pins AVX2 (set before torch is imported), so that the seeded runs it
+# compares with committed records (tests/fixtures/smoke_run_951087f_avx2.json, benchmarks/results/table1_full.json)
+# give the same numbers on any x86 machine.
+os.environ.setdefault("ATEN_CPU_CAPABILITY", "avx2")
+
 from pathlib import Path
 
 import pytest

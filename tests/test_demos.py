@@ -1,4 +1,4 @@
-"""Grasp synthesis, validation, the grasp store, demonstrations and demo-seeded replay (crossgrasp.demos)."""
+"""Grasp synthesis, validation, the grasp store and demonstrations (crossgrasp.demos; the replay: test_replay.py)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
 
 from crossgrasp.demos import GraspSynthesizer, ObjectSDF, SynthConfig
 from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
 from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
 from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
-from crossgrasp.training.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.demos.store import GraspStore, GraspStoreError, ObjectGrasps
 from crossgrasp.demos.synthesis import rotvec_matrix
 from crossgrasp.demos.validate import GraspValidator
@@ -346,64 +344,6 @@ def test_initial_demos_start_from_the_env_distribution_and_reach_the_pregrasp_wi
     origins = plan.root_pos[: k + 1] - hand_R @ root_in_hand[:3, 3]
     palms = origins + hand_R @ pc
     assert np.linalg.norm(palms, axis=1).min() >= np.linalg.norm(pre[:3, :3] @ pc + pre[:3, 3]) - 1e-6
-
-
-# -- replay ----------------------------------------------------------------------------------------------------------
-def test_demo_seeded_replay_samples_in_proportion_and_round_trips(tmp_path):
-    rb = DemoSeededReplay(env_capacity=200, demo_capacity=100, seed=0)
-    with pytest.raises(RuntimeError, match="empty"):
-        rb.sample(4)
-    rb.extend_demos(TensorDict({"x": torch.ones(60, 3), "y": torch.zeros(60, dtype=torch.int64)}, [60]))
-    assert int(rb.sample(10)["x"][:, 0].sum()) == 10  # only demos so far
-    rb.extend(TensorDict({"x": torch.zeros(140, 3), "y": torch.ones(140, dtype=torch.int64)}, [140]))
-    batch = rb.sample(50)
-    assert int(batch["x"][:, 0].sum()) == 15  # 50 x 60 / 200
-    assert transition_bytes(batch) == 3 * 4 + 8  # the sampler's "index" is not stored, so not counted
-    rb.save(tmp_path / "rb")
-    rb.save(tmp_path / "rb")  # replacing an older copy
-    again = DemoSeededReplay(env_capacity=200, demo_capacity=100)
-    again.load(tmp_path / "rb")
-    assert len(again.env) == 140 and len(again.demo) == 60
-    assert torch.equal(again.demo.storage[:60]["x"], rb.demo.storage[:60]["x"])
-    bigger = DemoSeededReplay(env_capacity=500, demo_capacity=80)  # other capacities that hold the data
-    bigger.load(tmp_path / "rb")
-    assert len(bigger.env) == 140 and torch.equal(bigger.env.storage[:140]["x"], rb.env.storage[:140]["x"])
-    small = DemoSeededReplay(env_capacity=10, demo_capacity=100)
-    with pytest.raises(ValueError, match="more than"):
-        small.load(tmp_path / "rb")
-    with pytest.raises(FileNotFoundError, match="not a saved"):
-        again.load(tmp_path / "nothing")
-
-
-def _transitions(n: int, terminal_every: int, tag: float) -> TensorDict:
-    term = torch.zeros(n, 1, dtype=torch.bool)
-    term[terminal_every - 1 :: terminal_every] = True
-    return TensorDict({"x": torch.full((n, 1), tag), "next": {"terminated": term}}, [n])
-
-
-def test_terminal_share_draws_that_share_of_each_buffers_part_from_its_terminal_transitions():
-    rb = DemoSeededReplay(env_capacity=4000, demo_capacity=1000, seed=0)
-    rb.extend_demos(_transitions(1000, 100, 1.0))  # 10 terminal transitions of 1000
-    rb.extend(_transitions(3000, 200, 0.0))  # 15 of 3000
-    assert torch.equal(rb.terminal_indices("demo"), torch.arange(99, 1000, 100))
-    assert len(rb.terminal_indices("env")) == 15
-    torch.manual_seed(0)
-    plain = rb.sample(4000)
-    assert float(plain["next", "terminated"].float().mean()) < 0.02  # ~0.6 %: uniform sampling
-    batch = rb.sample(4000, terminal_share=0.25)
-    demo, env = batch["x"][:, 0] == 1, batch["x"][:, 0] == 0
-    assert int(demo.sum()) == 1000  # the split between the buffers is unchanged (4000 x 1000 / 4000)
-    # a quarter of each part is terminal, plus the uniform draws' own ~1 %
-    for part in (demo, env):
-        share = float(batch["next", "terminated"][part].float().mean())
-        assert 0.25 <= share < 0.25 + 0.03, share
-    assert batch["index"].shape == (4000,)
-    assert torch.equal(rb.demo.storage[batch["index"][demo]]["next", "terminated"], batch["next", "terminated"][demo])
-    none = DemoSeededReplay(env_capacity=10, demo_capacity=10)
-    none.extend(_transitions(10, 100, 0.0))  # no terminal transition: uniform sampling
-    assert not bool(none.sample(8, terminal_share=0.5)["next", "terminated"].any())
-    with pytest.raises(ValueError, match="terminal_share"):
-        rb.sample(8, terminal_share=1.0)
 
 
 def test_queue_episode_starts_the_next_episode_where_asked_and_refuses_bad_input():

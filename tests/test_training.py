@@ -3,19 +3,25 @@ adapter trained beside SAC, periodic evaluation, the policy file, wandb offline 
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
 from pathlib import Path
 
 import pytest
 import torch
 
 from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
-from crossgrasp.training import Trainer, load_train_config
+from crossgrasp.training import build_run, load_train_config, train
+from crossgrasp.training.loop import sac_update
 from crossgrasp.training.policy import load_policy, read_policy
+from crossgrasp.training.pretrain import clone_actor, seed_demos
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "recipes" / "train" / "smoke.yaml"
 STORE = ROOT / "data" / "grasps"
 ADAPTERS = ROOT / "checkpoints" / "adapters"
+SMOKE_951087F = Path(__file__).parent / "fixtures" / "smoke_run_951087f_avx2.json"  # the old Trainer's smoke run (AVX2)
 QUICK = ["demos.episodes=0", "collector.total_frames=32", "sac.init_random_frames=8", "objects_from_store=false",
          "objects=smoke", "eval.every_frames=0", f"adapter.init={ADAPTERS / 'allegro.pt'}", "hand=allegro"]  # fmt: skip
 
@@ -24,145 +30,197 @@ def _cfg(tmp_path, *overrides):
     return load_train_config(SMOKE, [f"checkpoint.out={tmp_path}", f"demos.store={STORE}", *overrides])
 
 
+def _bc_loss(run, batch) -> float:
+    with torch.no_grad():
+        return float(run.bc_loss(batch)["loss_bc"])
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    """One run of the smoke recipe with the committed grasps (~30 s), shared by the tests that read it: the
+    `TrainingRun`, what `train` returned, and its folder."""
+    if not (STORE / "shadow").exists():
+        pytest.skip("needs the committed Shadow grasps")
+    out = tmp_path_factory.mktemp("smoke")
+    run = build_run(_cfg(out))
+    return run, train(run), out
+
+
 @pytest.mark.skipif(not (STORE / "shadow").exists(), reason="needs the committed Shadow grasps")
-def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(tmp_path):
-    trainer = Trainer(_cfg(tmp_path))
-    result = trainer.run()
-    assert result["frames"] == 48 and result["updates"] == 24
+def test_smoke_recipe_trains_with_finite_losses_and_fills_both_buffers(smoke_run):
+    first, result, tmp_path = smoke_run
+    assert result["frames"] == 48 and result["updates"] == 24 and result["stopped"] is False
     for k in ("loss_actor", "loss_qvalue", "loss_alpha", "loss_reach"):  # the reaching head's loss (not bootstrapped)
         assert torch.isfinite(torch.tensor(result[k])), k
-    assert len(trainer.replay.env) == 48 and len(trainer.replay.demo) > 0
+    assert len(first.replay.env) == 48 and len(first.replay.demo) > 0
     assert (tmp_path / "checkpoint.pt").exists() and [p.name for p in tmp_path.glob("replay-*/sizes.txt")] == [
         "sizes.txt"
     ]  # one replay folder: the checkpoint's
-    batch = trainer.replay.sample(16)
+    batch = first.replay.sample(16)
     assert batch["ibs"].shape == (16, 64, 13) and batch["action"].shape == (16, 37)
     # behaviour cloning ran on the demos before SAC, and moved the actor toward them
-    import json
-
     bc = json.loads((tmp_path / "bc.json").read_text())
     assert result["bc_updates"] == bc["updates"] == 30 and bc["bc_loss_last"] < bc["bc_loss_first"]
     # a second run seeds its demo buffer from the first run's saved replay instead of recording again
     (saved,) = tmp_path.glob("replay-*")
     reuse = [f"demos.from_replay={saved}", "collector.total_frames=16", "sac.bc_updates=0", "eval.every_frames=0"]
-    second = Trainer(_cfg(tmp_path / "second", *reuse, "sac.bc_weight=2.0"))
-    assert "loss_bc" in second.run()
+    second = build_run(_cfg(tmp_path / "second", *reuse, "sac.bc_weight=2.0"))
+    assert "loss_bc" in train(second)
     # cloning beside SAC (sac.bc_weight) keeps pulling the actor toward the demos while SAC updates it
     torch.manual_seed(1)
-    probe = second._bc_batch()
-    with torch.no_grad():
-        before = float(second._bc_loss(probe))
+    probe = second.replay.sample_demos(second.config.sac.bc_batch_size)
+    before = _bc_loss(second, probe)
     for _ in range(40):
-        figures = second.update()
-    with torch.no_grad():
-        after = float(second._bc_loss(probe))
+        figures = sac_update(second)
+    after = _bc_loss(second, probe)
     assert torch.isfinite(torch.tensor(figures["loss_bc"])) and after < 0.8 * before, (before, after)
-    # the cloning optimiser is in the checkpoint: a resumed cloning continues its Adam
+    # the cloning optimiser is in the checkpoint: a resumed cloning continues its Adam (cloning beside SAC does not
+    # step it: SAC's actor optimiser takes the cloning term's gradient)
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
-    assert state["bc_optim"] is not None and second.bc_optim is None
-    resumed = Trainer(_cfg(tmp_path, "sac.bc_updates=40"))
-    resumed.load()
-    assert resumed.bc_optim is not None and resumed.counters["bc_updates"] == 30
-    n = len(trainer.replay.demo)
+    assert state["optim"]["bc"]["state"] and not second.optim["bc"].state
+    resumed = build_run(_cfg(tmp_path, "sac.bc_updates=40"))
+    resumed.state.load(resumed)
+    adam = resumed.optim["bc"].state
+    assert adam and all(int(s["step"]) == 30 for s in adam.values()) and resumed.state.counters["bc_updates"] == 30
+    n = len(first.replay.demo)
     assert len(second.replay.demo) == n
-    assert torch.equal(second.replay.demo.storage[:n]["action"], trainer.replay.demo.storage[:n]["action"])
+    assert torch.equal(second.replay.demo.storage[:n]["action"], first.replay.demo.storage[:n]["action"])
     stats = json.loads((tmp_path / "second" / "demos.json").read_text())
     assert stats["transitions"] == n and stats["from_replay"] == str(saved)
     with pytest.raises(ValueError, match=r"shape \(64, 13\).*makes \(32, 13\)"):  # other IBS settings: refused
-        Trainer(_cfg(tmp_path / "third", *reuse, "observation.ibs_points=32")).run()
+        train(build_run(_cfg(tmp_path / "third", *reuse, "observation.ibs.num_points=32")))
     with pytest.raises(ValueError, match="more than this buffer"):
-        Trainer(_cfg(tmp_path / "fourth", *reuse, "replay.demo_capacity=4")).run()
+        train(build_run(_cfg(tmp_path / "fourth", *reuse, "replay.demo_capacity=4")))
     # sac.bc_scale_weight: the cloning also fits the policy's spread to its error (the untrained one is ~1)
-    spread = Trainer(_cfg(tmp_path / "spread", *reuse, "sac.bc_updates=60", "sac.bc_scale_weight=1.0"))
-    spread.seed_demos()
-    probe = spread._bc_batch().exclude("action")
+    spread = build_run(_cfg(tmp_path / "spread", *reuse, "sac.bc_updates=60", "sac.bc_scale_weight=1.0"))
+    seed_demos(spread)
+    probe = spread.replay.sample_demos(spread.config.sac.bc_batch_size).exclude("action")
     with torch.no_grad():
         before = float(spread.actor(probe.clone())["scale"].mean())
-    spread.pretrain_bc()
+    clone_actor(spread)
     with torch.no_grad():
         after = float(spread.actor(probe.clone())["scale"].mean())
     assert after < 0.7 * before, (before, after)
-    # sac.critic_warmup: critic-only updates on the demos before the first frame; the actor waits
-    warm = Trainer(
-        _cfg(tmp_path / "warm", *reuse, "sac.critic_warmup=20", "collector.total_frames=0", "sac.terminal_share=0.25")
-    )
+    # sac.critic_warmup: critic-only updates on the demos before the first frame; the actor waits. (A warm-up-only
+    # run, collector.total_frames=0, is out of the setting's range (>= 1) now: replaced past the check.)
+    warm_cfg = _cfg(tmp_path / "warm", *reuse, "sac.critic_warmup=20", "sac.terminal_share=0.25")
+    warm_cfg = dataclasses.replace(warm_cfg, collector=dataclasses.replace(warm_cfg.collector, total_frames=0))
+    warm = build_run(warm_cfg)
     actor0, critic0 = _params(warm.actor).clone(), _params(warm.loss.qvalue_network_params).clone()
-    warm.run()
-    assert warm.counters["critic_warmup"] == 20 and warm.counters["updates"] == 0
+    assert train(warm)["stopped"] is False
+    assert warm.state.counters["critic_warmup"] == 20 and warm.state.counters["updates"] == 0
     assert torch.equal(_params(warm.actor), actor0) and not torch.equal(
         _params(warm.loss.qvalue_network_params), critic0
     )
     assert json.loads((tmp_path / "warm" / "critic_warmup.json").read_text())["updates"] == 20
     # sac.terminal_share: a quarter of each SAC batch (warm-up's too) are the demos' terminal transitions
-    assert len(warm.replay.terminal_indices("demo")) > 0
-    batch = warm._sac_batch()
-    assert len(batch) == warm.cfg.sac.batch_size
-    assert int(batch["next", "terminated"].sum()) >= round(warm.cfg.sac.batch_size * 0.25)
+    assert len(warm.replay.demo.sampler.members(warm.replay.demo.storage)) > 0
+    batch = warm.replay.sample(warm.config.sac.batch_size)
+    assert len(batch) == warm.config.sac.batch_size
+    assert int(batch["next", "terminated"].sum()) >= round(warm.config.sac.batch_size * 0.25)
     # sac.init_policy starts the actor from a policy file (a clone made before); another model's file is refused
     policy = tmp_path / "policy.pt"
-    started = Trainer(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))
+    started = build_run(_cfg(tmp_path / "fifth", *reuse, f"sac.init_policy={policy}"))
     saved_actor = torch.load(policy, weights_only=False)["actor"]
     for name, value in started.actor.state_dict().items():
         assert torch.equal(value, saved_actor[name]), name
-    assert not torch.equal(Trainer(_cfg(tmp_path / "sixth", *reuse)).actor.state_dict()[name], saved_actor[name])
+    assert not torch.equal(build_run(_cfg(tmp_path / "sixth", *reuse)).actor.state_dict()[name], saved_actor[name])
     with pytest.raises(CheckpointError, match="was trained with model"):
-        Trainer(_cfg(tmp_path / "seventh", *reuse, f"sac.init_policy={policy}", "model.d_model=16"))
+        build_run(_cfg(tmp_path / "seventh", *reuse, f"sac.init_policy={policy}", "model.d_model=16"))
+
+
+def _scalars(path: Path) -> list[tuple[int, float]]:
+    """A CSVLogger scalar file: (step, value) rows."""
+    rows = [line.split(",") for line in path.read_text().splitlines() if line.strip()]
+    return [(int(step), float(value)) for step, value in rows]
+
+
+@pytest.mark.skipif(not (STORE / "shadow").exists(), reason="needs the committed Shadow grasps")
+def test_the_smoke_recipes_seeded_run_gives_the_same_losses_as_before_the_redesign(smoke_run):
+    """Every scalar the smoke run logs (but its wall-clock seconds), its cloning figures and its evaluations equal
+    those of the old `Trainer` at commit 951087f (tests/fixtures/smoke_run_951087f_avx2.json, AVX2 kernels as conftest pins): the builders draw from the
+    seeded RNGs in the old order, the samplers draw the old batches."""
+    _, _, out = smoke_run
+    fixture = json.loads(SMOKE_951087F.read_text())
+    logged = {p.stem: _scalars(p) for p in (out / "log" / "scalars").glob("*.csv") if p.stem != "train_seconds"}
+    assert sorted(logged) == sorted(fixture["scalars"])
+    for name, rows in logged.items():
+        want = [(int(step), value) for step, value in fixture["scalars"][name]]
+        assert [s for s, _ in rows] == [s for s, _ in want], name
+        got = [v for _, v in rows]
+        assert got == pytest.approx([v for _, v in want], rel=1e-6, abs=1e-12, nan_ok=True), (name, got)
+    bc = json.loads((out / "bc.json").read_text())
+    assert bc == pytest.approx(fixture["bc"], rel=1e-6)
+    history = json.loads((out / "eval.json").read_text())["history"]
+    assert [{k: h[k] for k in fixture["eval"][0]} for h in history] == fixture["eval"]
+    assert math.isnan(logged["eval_mean_q1"][0][1])  # no success: NaN, as before
 
 
 def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
-    first = Trainer(_cfg(tmp_path, *QUICK))
-    first.run()
+    first = build_run(_cfg(tmp_path, *QUICK))
+    train(first)
     stored = first.replay.env.storage[:32].clone()
     # a later process resumes from the checkpoint and trains on to 48 frames
-    again = Trainer(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
-    again.run(resume=True)
-    assert again.counters["frames"] == 48 and again.counters["updates"] == 24
+    again = build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
+    train(again, resume=True)
+    assert again.state.counters["frames"] == 48 and again.state.counters["updates"] == 24
     assert len(again.replay.env) == 48
-    assert again.counters["adapter_updates"] == again.cotrain.step == 12  # the adapter's training resumed too
+    assert again.state.counters["adapter_updates"] == again.cotrain.step == 12  # the adapter's training resumed too
     assert sorted(p.name for p in tmp_path.glob("replay-*")) == ["replay-0000000048"]  # the older one is gone
     assert torch.equal(again.replay.env.storage[:32]["action"], stored["action"])  # no transition lost
     # resuming a finished run does nothing
-    done = Trainer(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
-    assert done.run(resume=True)["frames"] == 48
+    done = build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=48"))
+    assert train(done, resume=True)["frames"] == 48
 
 
 def test_a_seeded_run_is_reproducible(tmp_path):
-    a = Trainer(_cfg(tmp_path / "a", *QUICK)).run()
-    b = Trainer(_cfg(tmp_path / "b", *QUICK)).run()
+    a = train(build_run(_cfg(tmp_path / "a", *QUICK)))
+    b = train(build_run(_cfg(tmp_path / "b", *QUICK)))
     assert a["loss_qvalue"] == pytest.approx(b["loss_qvalue"], rel=1e-5)
     assert a["loss_actor"] == pytest.approx(b["loss_actor"], rel=1e-5)
 
 
 def test_bad_checkpoints_and_recipes_are_refused(tmp_path):
-    Trainer(_cfg(tmp_path, *QUICK)).run()
-    other_hand = Trainer(_cfg(tmp_path, *QUICK[:-2], f"adapter.init={ADAPTERS / 'rutgers.pt'}", "hand=rutgers"))
+    train(build_run(_cfg(tmp_path, *QUICK)))
+    other_hand = build_run(_cfg(tmp_path, *QUICK[:-2], f"adapter.init={ADAPTERS / 'rutgers.pt'}", "hand=rutgers"))
     with pytest.raises(CheckpointError, match="hand 'allegro'"):
-        other_hand.run(resume=True)
-    with pytest.raises(CheckpointError, match=r"sac\.bootstrap_reach=False .*resume with sac\.bootstrap_reach=false"):
-        Trainer(_cfg(tmp_path, *QUICK, "sac.bootstrap_reach=true")).run(resume=True)
+        train(other_hand, resume=True)
+    with pytest.raises(
+        CheckpointError,
+        match=r"sac\.bootstrap_reach=False, this recipe has True .*resume with the same sac\.bootstrap_reach",
+    ):
+        train(build_run(_cfg(tmp_path, *QUICK, "sac.bootstrap_reach=true")), resume=True)
+    # a replay folder whose files were damaged after the checkpoint named it: refused, naming the checksum
+    (saved,) = tmp_path.glob("replay-*")
+    (memmap,) = (saved / "env" / "storage").glob("action.memmap")
+    data = bytearray(memmap.read_bytes())
+    data[5] ^= 0xFF  # in the first stored row (the file is the buffer's capacity long; only stored rows count)
+    memmap.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match=r"env buffer's content differs from what was saved \(checksum\)"):
+        train(build_run(_cfg(tmp_path, *QUICK)), resume=True)
     (tmp_path / "checkpoint.pt").write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="unreadable"):
-        Trainer(_cfg(tmp_path, *QUICK)).run(resume=True)
-    with pytest.raises(ValueError, match="unknown settings"):
+        train(build_run(_cfg(tmp_path, *QUICK)), resume=True)
+    with pytest.raises(ValueError, match=r"unknown key 'sac\.batchsize'"):
         _cfg(tmp_path, "sac.batchsize=3")
-    with pytest.raises(ValueError, match=r"section\.field=value"):
+    with pytest.raises(ValueError, match=r"not of the form key=value"):
         _cfg(tmp_path, "nonsense")
-    with pytest.raises(ValueError, match=r"bc_stop_share must be in \[0, 1\), got 1.5"):
+    with pytest.raises(ValueError, match=r"bc_stop_share: 1.5 is out of range: valid values are >= 0 and < 1"):
         _cfg(tmp_path, "sac.bc_stop_share=1.5")
-    with pytest.raises(ValueError, match=r"terminal_share must be in \[0, 1\), got 1.0"):
+    with pytest.raises(ValueError, match=r"terminal_share: 1 is out of range: valid values are >= 0 and < 1"):
         _cfg(tmp_path, "sac.terminal_share=1.0")
-    with pytest.raises(ValueError, match="must be >= 0, got -1, "):
+    with pytest.raises(ValueError, match="bc_weight: -1 is out of range: valid values are >= 0"):
         _cfg(tmp_path, "sac.bc_weight=-1")
 
 
 def test_two_env_processes_collect_for_one_learner(tmp_path):
     cfg = _cfg(tmp_path, *QUICK, "collector.workers=2", "collector.total_frames=32")
-    trainer = Trainer(cfg)
-    result = trainer.run()
-    assert result["frames"] == 32 and len(trainer.replay.env) == 32 and result["updates"] == 16
+    run = build_run(cfg)
+    result = train(run)
+    assert result["frames"] == 32 and len(run.replay.env) == 32 and result["updates"] == 16
     assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
-    asynchronous = Trainer(_cfg(tmp_path / "async", *QUICK, "collector.sync=false"))  # one env process, async
-    result = asynchronous.run()
+    asynchronous = build_run(_cfg(tmp_path / "async", *QUICK, "collector.sync=false"))  # one env process, async
+    result = train(asynchronous)
     assert result["frames"] == 32 and len(asynchronous.replay.env) == 32 and result["adapter_updates"] == 8
     with pytest.raises(ValueError, match=r"multiple of collector\.workers"):
         _cfg(tmp_path, "collector.workers=3")
@@ -263,48 +321,46 @@ def _params(module):
 
 
 def test_the_adapter_trains_beside_sac_with_its_own_optimiser(tmp_path):
-    trainer = Trainer(_cfg(tmp_path, *QUICK))
-    before = _params(trainer.cotrain.adapter).clone()
-    result = trainer.run()
+    run = build_run(_cfg(tmp_path, *QUICK))
+    before = _params(run.cotrain.adapter).clone()
+    result = train(run)
     assert result["adapter_updates"] == 8  # 32 frames x 0.25
     assert torch.isfinite(torch.tensor(result["adapter_loss_point"]))
-    after = _params(trainer.cotrain.adapter)
+    after = _params(run.cotrain.adapter)
     assert not torch.equal(before, after)
     # no gradient exchange: no SAC optimiser holds an adapter parameter
-    adapter_ids = {id(p) for p in trainer.cotrain.adapter.parameters()}
-    for opt in trainer.optim.values():
+    adapter_ids = {id(p) for p in run.cotrain.adapter.parameters()}
+    for opt in run.optim.values():
         assert not adapter_ids & {id(p) for g in opt.param_groups for p in g["params"]}
     # the env acts through the trained adapter, and adapter.pt holds its weights
-    assert trainer.env.transform[-2].adapter.adapter is trainer.cotrain.adapter
-    assert torch.equal(_params(load_adapter(tmp_path / "adapter.pt", trainer.spec)), after)
+    assert run.env.transform[-2].adapter.adapter is run.cotrain.adapter
+    assert torch.equal(_params(load_adapter(tmp_path / "adapter.pt", run.spec)), after)
 
 
 def test_a_frozen_or_jacobian_adapter_is_not_trained_and_ray_refuses_training_it(tmp_path):
-    frozen = Trainer(_cfg(tmp_path / "f", *QUICK, "adapter.train=false"))
+    frozen = build_run(_cfg(tmp_path / "f", *QUICK, "adapter.train=false"))
     before = _params(frozen.cotrain.adapter).clone()
-    assert frozen.run()["adapter_updates"] == 0 and torch.equal(_params(frozen.cotrain.adapter), before)
-    jac = Trainer(_cfg(tmp_path / "j", *QUICK, "adapter.kind=jacobian"))
-    assert jac.cotrain is None and jac.run()["frames"] == 32
+    assert train(frozen)["adapter_updates"] == 0 and torch.equal(_params(frozen.cotrain.adapter), before)
+    jac = build_run(_cfg(tmp_path / "j", *QUICK, "adapter.kind=jacobian"))
+    assert jac.cotrain is None and train(jac)["frames"] == 32
     with pytest.raises(CheckpointError, match=r"adapter\.kind"):  # the learned run's checkpoint does not fit
-        Trainer(_cfg(tmp_path / "f", *QUICK, "adapter.kind=jacobian")).run(resume=True)
+        train(build_run(_cfg(tmp_path / "f", *QUICK, "adapter.kind=jacobian")), resume=True)
     with pytest.raises(ValueError, match="ray cannot train the adapter"):
         _cfg(tmp_path, "collector.backend=ray")
 
 
 def test_periodic_evaluation_and_the_policy_file(tmp_path):
-    import json
-
     from PIL import Image
 
     overrides = [*QUICK, "eval.every_frames=16", "eval.objects=smoke", "eval.poses=[0, 7]", "eval.max_steps=6"]
-    trainer = Trainer(_cfg(tmp_path, *overrides))
-    trainer.run()
+    run = build_run(_cfg(tmp_path, *overrides))
+    train(run)
     history = json.loads((tmp_path / "eval.json").read_text())["history"]
     assert [h["frames"] for h in history] == [16, 32]
     # each evaluation keeps the policy it measured
     assert [h["policy"] for h in history] == [f"policies/{n:010d}/policy.pt" for n in (16, 32)]
     assert read_policy(tmp_path / history[0]["policy"])["meta"]["last_eval"]["frames"] == 16
-    assert load_adapter(tmp_path / "policies" / f"{16:010d}" / "adapter.pt", trainer.spec) is not None
+    assert load_adapter(tmp_path / "policies" / f"{16:010d}" / "adapter.pt", run.spec) is not None
     from crossgrasp.viz.curves import plot_learning_curve, read_scalar
 
     assert Image.open(plot_learning_curve(tmp_path, tmp_path / "curve.png")).format == "PNG"
@@ -321,10 +377,10 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     # the policy file rebuilds the same deterministic actor, here and for another hand
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    obs = trainer.eval_env.reset()  # (the collector closed the training env)
+    obs = run.eval_env.reset()  # (the collector closed the training env)
     actor = load_policy(tmp_path / "policy.pt", "allegro", example=obs)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        assert torch.allclose(actor(obs.clone())["action"], trainer.actor(obs.clone())["action"])
+        assert torch.allclose(actor(obs.clone())["action"], run.actor(obs.clone())["action"])
     (tmp_path / "broken.pt").write_bytes(b"nope")
     with pytest.raises(CheckpointError, match="unreadable, not a policy file"):
         load_policy(tmp_path / "broken.pt", "allegro")
@@ -384,7 +440,7 @@ def test_env_processes_see_the_adapter_updates_through_shared_memory(tmp_path):
 
 def test_the_cpu_and_paper_recipes_state_their_scales():
     paper = load_train_config(ROOT / "recipes" / "train" / "paper.yaml")
-    assert (paper.observation.ibs_v, paper.observation.ibs_points) == (20, 4096)
+    assert (paper.observation.ibs.v, paper.observation.ibs.num_points) == (20, 4096)
     assert paper.collector.total_frames * paper.sac.updates_per_frame == 800_000
     assert (paper.replay.env_capacity, paper.replay.demo_capacity, paper.replay.memmap) == (100_000, 50_000, True)
     # the predecessor's SAC: no cloning, no warm-up, its temperature and entropy target, reaching not bootstrapped
@@ -394,20 +450,21 @@ def test_the_cpu_and_paper_recipes_state_their_scales():
     cpu = load_train_config(ROOT / "recipes" / "train" / "cpu.yaml")
     assert cpu.adapter.trained and cpu.eval.every_frames > 0 and cpu.demos.episodes > 0
     # its stated budget: ~53 KiB per transition at 512 IBS points, both buffers in RAM well under this machine's 24 GiB
-    assert cpu.observation.ibs_points == 512
+    assert cpu.observation.ibs.num_points == 512
     assert (cpu.replay.env_capacity + cpu.replay.demo_capacity) * 53 * 1024 < 6 * 2**30
 
 
 def test_a_stop_file_ends_the_run_after_a_checkpoint_and_resume_goes_on(tmp_path):
     tmp_path.mkdir(exist_ok=True)
     (tmp_path / "STOP").touch()
-    first = Trainer(_cfg(tmp_path, *QUICK))
-    assert first.run()["frames"] == 16  # one batch of 16, then the checkpoint
+    first = train(build_run(_cfg(tmp_path, *QUICK)))
+    assert first["frames"] == 16 and first["stopped"] is True  # one batch of 16, then the checkpoint
     # a kill after the next replay folder is written but before its checkpoint: the checkpoint's own folder remains
     (tmp_path / "replay-0000000999").mkdir()
     assert not (tmp_path / "STOP").exists()
-    again = Trainer(_cfg(tmp_path, *QUICK))
-    assert again.run(resume=True)["frames"] == 32 and len(again.replay.env) == 32
+    again = build_run(_cfg(tmp_path, *QUICK))
+    result = train(again, resume=True)
+    assert result["frames"] == 32 and result["stopped"] is False and len(again.replay.env) == 32
 
 
 def test_seeded_episodes_give_the_same_records_alone_as_after_others():
@@ -425,7 +482,7 @@ def test_seeded_episodes_give_the_same_records_alone_as_after_others():
 
     policy = ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt"
     spec = load_hand("allegro")
-    obs = ObservationSettings(**read_policy(policy)["observation"])
+    obs = ObservationSettings.from_dict(read_policy(policy)["observation"])
 
     def targets(episodes, episode_seed):
         env = make_grasp_env(spec, obs, load_object_set("smoke"), 3, adapter=load(ADAPTERS / "allegro.pt", spec),

@@ -42,6 +42,8 @@ class BCLoss(LossModule):
         self.actor = actor
         self.register_buffer("action_scale", torch.as_tensor(action_scale))
         self.stop_weight, self.scale_weight = float(stop_weight), float(scale_weight)
+        self.in_keys = [*actor.in_keys, "action"]
+        self.out_keys = ["loss_bc"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         target = tensordict.get("action")

@@ -148,7 +148,7 @@ class CollectorSettings:
     """
 
     frames_per_batch: int = setting(200, ge=1)
-    total_frames: int = setting(10_000, ge=1)
+    total_frames: int = setting(10_000, ge=0)  # 0: only what comes before the first frame (cloning, warm-up)
     workers: int = setting(1, ge=1)
     sync: bool = True
     backend: str = setting("local", choices=("local", "ray"))

@@ -85,9 +85,11 @@ class StratifiedSampler(Sampler):
 
     def extend(self, index: torch.Tensor) -> None:
         self._dirty.append(torch.as_tensor(index).reshape(-1))
+        if len(self._dirty) > 64:  # bounded: at most one entry per stored row between two batches
+            self._dirty = [torch.unique(torch.cat(self._dirty))]
 
     def add(self, index: int) -> None:
-        self._dirty.append(torch.as_tensor([int(index)]))
+        self.extend(torch.as_tensor([int(index)]))
 
     def _refresh(self, storage) -> None:
         n = len(storage)

@@ -144,8 +144,8 @@ class TrainState:
             )
         if run.cotrain is not None:
             run.cotrain.load_state_dict(state["adapter"])
-        self.counters = {**self.counters, **state["counters"]}
-        self.evals = list(state.get("evals", []))
+        self.counters.update(state["counters"])  # in place: the loop and the updates hold this dict
+        self.evals[:] = state.get("evals", [])
         torch.set_rng_state(state["rng"]["torch"])
         np.random.set_state(state["rng"]["numpy"])
         run.env.base_env.rng = state["rng"]["env"]
