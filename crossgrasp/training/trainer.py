@@ -184,38 +184,22 @@ class Trainer:
         return make_train_env(self.cfg, self.objects, self.cfg.seed if seed is None else seed, self.adapter_module)
 
     def make_collector(self, remaining: int):
-        """The recipe's collector for `remaining` frames (in process, multi-process sync or async, or Ray)."""
-        from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
+        """The recipe's collector for `remaining` frames (`crossgrasp.training.collector.make_collector`)."""
+        from crossgrasp.training.collector import make_collector
 
         c = self.cfg.collector
-        kwargs = {
-            "frames_per_batch": c.frames_per_batch,
-            "total_frames": remaining,
-            "init_random_frames": max(0, self.cfg.sac.init_random_frames - self.counters["frames"]),
-        }
+        init_random = max(0, self.cfg.sac.init_random_frames - self.counters["frames"])
         if c.workers == 1 and c.backend == "local" and c.sync:
-            # the actor keeps no recurrent state: no InitTracker needed
-            return Collector(self.env, self.actor, auto_register_policy_transforms=False, **kwargs)
-        # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same episodes
-        base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
-        # local env processes leave a SIGTERM to the process group to the learner (make_worker_env)
-        make = make_train_env if c.backend == "ray" else functools.partial(make_worker_env, os.getpid())
-        factories = [
-            functools.partial(make, self.cfg, self.objects, base + i, self.adapter_module) for i in range(c.workers)
-        ]
-        if c.backend == "ray":
-            try:
-                from torchrl.collectors.distributed import RayCollector
-            except ImportError as exc:  # pragma: no cover - depends on the install
-                raise ImportError("collector.backend: ray needs the ray extra: pip install 'crossgrasp[ray]'") from exc
-            init = {"address": c.ray_address} if c.ray_address else {"num_cpus": c.workers, "include_dashboard": False}
-            return RayCollector(
-                factories, self.actor, sync=True, ray_init_config=init, remote_configs={"num_cpus": 1},
-                collector_kwargs={"auto_register_policy_transforms": False}, **kwargs,
-            )  # fmt: skip
-        if not c.sync:
-            return MultiAsyncCollector(factories, self.actor, **kwargs)
-        return MultiSyncCollector(factories, self.actor, **kwargs)
+            factories = [lambda: self.env]  # the trainer's own env, in this process
+        else:
+            # each worker its own seed, shifted by the frames done so that a resumed run does not replay the same
+            # episodes; local env processes leave a SIGTERM to the process group to the learner (make_worker_env)
+            base = self.cfg.seed + 1000 * (1 + self.counters["frames"] // max(c.frames_per_batch, 1))
+            make = make_train_env if c.backend == "ray" else functools.partial(make_worker_env, os.getpid())
+            factories = [
+                functools.partial(make, self.cfg, self.objects, base + i, self.adapter_module) for i in range(c.workers)
+            ]
+        return make_collector(c, self.actor, factories, total_frames=remaining, init_random_frames=init_random)
 
     # -- demonstrations --------------------------------------------------------------------------------------------
     def seed_demos(self) -> dict:
