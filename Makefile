@@ -27,7 +27,7 @@ $(STAMP): pyproject.toml | system-deps
 	$(BIN)/python -m pip install -q --upgrade pip
 	# torch first, pinned: an unpinned resolve pulls a multi-GB CUDA build (../shared/STACK.md).
 	$(BIN)/python -m pip install -q $(TORCH)
-	$(BIN)/python -m pip install -q -e ".[test,notebook]" $(TORCH)
+	$(BIN)/python -m pip install -q -e ".[test,notebook,ray]" $(TORCH)
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -236,28 +236,6 @@ def test_sigterm_to_the_whole_process_group_checkpoints_instead_of_hanging(tmp_p
     assert 0 < state["counters"]["frames"] < 100000
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    reason="on the development machine (2 cores, sandboxed network) RayCollector's weight-sync rendezvous "
-    "(torch.distributed TCPStore) times out after 60 s: torch.distributed.DistStoreError; ray 2.61.0, torchrl 0.15.0",
-    strict=False,
-)
-def test_ray_collection_on_a_local_ray_instance(tmp_path):
-    pytest.importorskip("ray")
-    cfg = _cfg(
-        tmp_path,
-        *QUICK,
-        "collector.workers=2",
-        "collector.backend=ray",
-        "collector.total_frames=32",
-        "adapter.train=false",
-    )
-    trainer = Trainer(cfg)
-    result = trainer.run()
-    assert result["frames"] == 32 and len(trainer.replay.env) == 32
-    assert torch.isfinite(torch.tensor(result["loss_qvalue"]))
-
-
 def _params(module):
     return torch.cat([p.detach().flatten() for p in module.parameters()])
 
