@@ -39,8 +39,8 @@ from common import machine_info, report, timeit
 
 from crossgrasp.adaptation import FingerKeyPoints, OptimisationIK, load_adapter, sample_requests
 from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests, find_contact_starts
-from crossgrasp.adaptation.evaluate import held_out_requests
 from crossgrasp.adaptation.losses import point_error
+from crossgrasp.eval.adapter import held_out_requests
 from crossgrasp.hands import HandKinematics, JacobianAdapter, list_hands, load_hand
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -302,8 +302,8 @@ def _transfer(args) -> int:
     import yaml
 
     from crossgrasp.adaptation import save_adapter, train_adapter
-    from crossgrasp.adaptation.evaluate import evaluate_adapter
     from crossgrasp.adaptation.train import adapter_meta
+    from crossgrasp.eval.adapter import evaluate_adapter
     from crossgrasp.hands import HandKinematics, load_hand
     from crossgrasp.objects.cache import atomic_write_bytes
     from crossgrasp.provenance import code_version
@@ -421,8 +421,8 @@ def _evaluate(args) -> int:
     import torch
 
     from crossgrasp.adaptation.checkpoint import CheckpointError
+    from crossgrasp.eval.episodes import evaluate_policy_file, json_safe
     from crossgrasp.objects.cache import atomic_write_bytes
-    from crossgrasp.training.evaluate import evaluate_policy_file, json_safe
 
     if args.threads < 1:
         print(f"error: --threads must be >= 1, got {args.threads}")
@@ -575,8 +575,8 @@ SHIPPED_POLICY = RECIPES.parent / "checkpoints" / "policy" / "shadow_cpu" / "pol
 
 def _demo_policy(out: Path, object_index: int = 2, poses: tuple[int, ...] = (0, 9)) -> None:
     """The shipped policy on one YCB object: the Shadow hand (its co-trained adapter) and a transferred hand."""
+    from crossgrasp.eval.episodes import evaluate_policy_file
     from crossgrasp.objects import load_object_set
-    from crossgrasp.training.evaluate import evaluate_policy_file
 
     if not SHIPPED_POLICY.exists():
         print(f"no shipped policy at {SHIPPED_POLICY}: skipping the policy demo")

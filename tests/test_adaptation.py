@@ -425,40 +425,12 @@ def test_adapter_transform_runs_obik_without_inference_mode(kins):
 HANDS = ("shadow", "schunk_svh", "allegro", "mano", "rutgers")
 
 
-class _Zero(torch.nn.Module):
-    def forward(self, qpos, key_points, displacement):
-        return torch.zeros_like(qpos)
-
-
-def test_held_out_requests_have_collision_free_starts_and_targets(kins):
-    from crossgrasp.adaptation.evaluate import held_out_requests
-
-    kin = kins["shadow"]  # ~7 % of its free starts' exact targets penetrate: the filter is not vacuous here
-    fk = FingerKeyPoints(kin)
-    req, target_free = held_out_requests(kin, 96, torch.Generator().manual_seed(11), fk=fk)
-    assert len(req) == 96 and req.reachable.all()
-    assert 0.5 < target_free < 1.0
-    with torch.no_grad():
-        assert (kin.self_collision(req.qpos) <= THR).all()
-        assert (kin.self_collision(req.qpos + req.dq_true) <= THR).all()
-    assert _miss(kin, req, req.dq_true).max() < 1e-5  # dj_true answers them exactly
-    assert req.dq_true.abs().max() <= 0.025 + 1e-7
-
-
-def test_evaluate_adapter_zero_action_baseline(kins):
-    from crossgrasp.adaptation.evaluate import evaluate_adapter
-
-    r = evaluate_adapter(kins["allegro"], _Zero(), samples=32)
-    assert r["median_residual"] == pytest.approx(1.0) and r["self_collision_rate"] == 0.0
-    assert 1.0 < r["median_request_mm"] < 10.0 and 0.0 < r["target_free_fraction"] <= 1.0
-
-
 @pytest.mark.parametrize("hand", HANDS)
 def test_committed_adapter_meets_the_transfer_targets(hand):
     """checkpoints/adapters/<hand>.pt on held-out requests (start and exact target collision-free): median residual
     <= 10 % of the request, self-collision after the step in <= 1 % of samples (measured on 2048 with
     benchmarks/bench_adaptation.py: 2.4-4.2 % and 0-0.3 %)."""
-    from crossgrasp.adaptation.evaluate import evaluate_adapter
+    from crossgrasp.eval.adapter import evaluate_adapter
 
     spec = load_hand(hand)
     kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float32)

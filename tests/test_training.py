@@ -329,7 +329,7 @@ def test_periodic_evaluation_and_the_policy_file(tmp_path):
     with pytest.raises(CheckpointError, match="unreadable, not a policy file"):
         load_policy(tmp_path / "broken.pt", "allegro")
     # the file on its own drives a hand through its adapter on fixed test poses, with a GIF of one episode
-    from crossgrasp.training.evaluate import evaluate_policy_file
+    from crossgrasp.eval.episodes import evaluate_policy_file
 
     res = evaluate_policy_file(
         str(tmp_path / "policy.pt"), "allegro", adapter=str(ADAPTERS / "allegro.pt"), objects="smoke",
@@ -410,86 +410,6 @@ def test_a_stop_file_ends_the_run_after_a_checkpoint_and_resume_goes_on(tmp_path
     assert again.run(resume=True)["frames"] == 32 and len(again.replay.env) == 32
 
 
-def test_seeded_episodes_give_the_same_records_alone_as_after_others():
-    """With `episode_seed` an episode does not depend on the episodes run before it in the same env (the GraspEnv's,
-    torch's and the IBS resampling's streams restart per episode): the hand's targets step by step are the same
-    alone and after another episode; without it they are not."""
-    import numpy as np
-
-    from crossgrasp.adaptation.checkpoint import load_adapter as load
-    from crossgrasp.hands import load_hand
-    from crossgrasp.objects import load_object_set
-    from crossgrasp.training.config import ObservationSettings
-    from crossgrasp.training.env import make_grasp_env
-    from crossgrasp.training.evaluate import evaluate_policy
-
-    policy = ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt"
-    spec = load_hand("allegro")
-    obs = ObservationSettings(**read_policy(policy)["observation"])
-
-    def targets(episodes, episode_seed):
-        env = make_grasp_env(spec, obs, load_object_set("smoke"), 3, adapter=load(ADAPTERS / "allegro.pt", spec),
-                             split="test", max_steps=4)  # fmt: skip
-        try:
-            actor = load_policy(policy, spec, example=env.reset())
-            res = evaluate_policy(actor, env, episodes, episode_seed=episode_seed,
-                                  frames=lambda w: np.concatenate([w.base_target[0], w.q_target]))  # fmt: skip
-        finally:
-            env.close()
-        return np.stack(res["records"][-1]["frames"])
-
-    assert np.array_equal(targets([3, 31], 5), targets([31], 5))
-    assert not np.allclose(targets([3, 31], None), targets([31], None))
-
-
-def test_eval_policy_in_resumed_chunks_gives_the_whole(tmp_path):
-    """benchmarks/eval_policy.py: seeded, one object per chunk, stopped after a chunk and resumed, gives the
-    records of the whole run; a chunked run without a seed, or a resume with other settings, is refused."""
-    import json
-    import subprocess
-    import sys
-
-    script = [sys.executable, str(ROOT / "benchmarks" / "eval_policy.py"), "--hands", "allegro", "--poses", "0",
-              "--max-steps", "3", "--workers", "1", "--episode-seed", "4"]  # fmt: skip
-
-    def run(*extra):
-        return subprocess.run([*script, *extra], cwd=ROOT, capture_output=True, text=True, timeout=300)
-
-    whole, part = tmp_path / "whole.json", tmp_path / "part.json"
-    assert run("--objects", "2", "--out", str(whole)).returncode == 0
-    assert run("--objects", "2", "--chunk", "1", "--out", str(part)).returncode == 0
-    data = json.loads(part.read_text())
-    assert sorted(data["chunks"]["allegro"]) == ["0-1", "1-2"]
-    assert data["args"]["policy"] == "checkpoints/policy/shadow_cpu/policy.pt"  # resumable from another clone
-    del data["chunks"]["allegro"]["1-2"]  # as if stopped after the first chunk
-    data["results"] = []
-    part.write_text(json.dumps(data))
-    resumed = run("--objects", "2", "--chunk", "1", "--resume", "--out", str(part))
-    assert resumed.returncode == 0 and "objects 0-1" not in resumed.stdout and "objects 1-2" in resumed.stdout
-    a, b = (json.loads(p.read_text())["results"][0] for p in (whole, part))
-    assert a["episodes"] == b["episodes"] == 2 and a["records"] == b["records"]
-    # --report runs nothing: it tables the finished chunks of --out (a hand with a chunk missing shows what it has)
-    part.write_text(json.dumps(data))  # the first chunk only, as before the resume
-    png = tmp_path / "grid.png"
-    shown = run("--objects", "2", "--chunk", "1", "--report", "--out", str(part), "--plot", str(png))
-    assert shown.returncode == 0 and "objects 1-2" not in shown.stdout, shown.stderr
-    assert "| allegro | checkpoints/adapters/allegro.pt | 1 of 2 |" in shown.stdout and png.exists()
-    assert "allegro by start elevation: 30 deg " in shown.stdout and "% of 1" in shown.stdout  # pose 0: 30 deg
-    assert "allegro by start azimuth: 0 deg " in shown.stdout  # and azimuth 0
-    missing = run("--objects", "2", "--report", "--out", str(tmp_path / "none.json"))
-    assert missing.returncode == 2 and "does not exist" in missing.stderr
-    refused = run("--objects", "3", "--chunk", "1", "--resume", "--out", str(part))
-    assert refused.returncode != 0 and "was made with" in refused.stderr
-    assert data["chunks"]["allegro"]["0-1"]["eval_code"] and "evaluated at: " in shown.stdout
-    assert data["chunks"]["allegro"]["0-1"]["eval_seconds"] > 0 and "s per episode in one worker" in shown.stdout
-    data["chunks"]["allegro"]["0-1"]["adapter_sha256"] = "0" * 64  # as if the adapter were retrained since
-    part.write_text(json.dumps(data))
-    other = run("--objects", "2", "--chunk", "1", "--resume", "--out", str(part))
-    assert other.returncode != 0 and "measured another policy or adapter" in other.stderr
-    unseeded = subprocess.run([*script[:-2], "--objects", "2", "--chunk", "1"], capture_output=True, text=True)
-    assert unseeded.returncode == 2 and "--chunk needs --episode-seed" in unseeded.stderr
-
-
 def test_success_grid_counts_each_hands_episodes_per_object(tmp_path):
     """The per-object heat map's numbers: successes and episodes per (object, hand), objects in first-seen order, an
     object a hand has not run counted as 0 episodes (drawn grey); no records at all is refused."""
@@ -507,17 +427,3 @@ def test_success_grid_counts_each_hands_episodes_per_object(tmp_path):
     assert Image.open(plot_success_by_object(records, tmp_path / "grid.png")).format == "PNG"
     with pytest.raises(ValueError, match="no evaluation records"):
         plot_success_by_object({"shadow": []}, tmp_path / "empty.png")
-
-
-def test_success_interval_is_wilsons():
-    """Wilson's 95 % interval: the textbook values for 0 / 10 and 5 / 10, narrower with more episodes, clipped to
-    [0, 1], bad counts refused."""
-    from crossgrasp.training.evaluate import success_interval
-
-    assert success_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
-    assert success_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
-    lo, hi = success_interval(50, 100)
-    assert 0.2366 < lo < 0.5 < hi < 0.7634
-    assert success_interval(10, 10)[1] == 1.0
-    with pytest.raises(ValueError, match="successes <= episodes"):
-        success_interval(3, 2)

@@ -4,11 +4,11 @@
 - `OptimisationIK`: per-call optimisation of the joint change (OB-IK, and OB-IK+SC with the self-collision loss),
   after Qin et al. 2022.
 - `save_adapter` / `load_adapter`: checkpoints validated against the hand.
-- `evaluate_adapter` (`crossgrasp.adaptation.evaluate`): held-out key point residual and self-collision rate.
+- Their held-out evaluation (key point residual, self-collision rate) is `crossgrasp.eval.adapter.evaluate_adapter`.
 
 Modules: `learned` (the network), `requests` (adapter inputs: FK key points, `sample_requests`, the request pool),
 `contacts` (requests whose exact change penetrates), `losses` (L_point, L_self), `train` (recipe, loop, command line),
-`optim_ik`, `checkpoint`, `evaluate`.
+`optim_ik`, `checkpoint`.
 
 All share the interface of `crossgrasp.hands.jacobian.JacobianAdapter`: `adapter(qpos (B, C), key_points (B, 2K+1, 3),
 displacement (B, K, 2, 3)) -> dq (B, C)`, so any of them plugs into `crossgrasp.transforms.AdapterTransform`.

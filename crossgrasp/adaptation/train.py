@@ -30,7 +30,7 @@ with one optimizer:
    gradients do not rescale the tracking steps. "shared" gives the paper-literal single-optimizer sum.
 
 What this achieves is measured in `benchmarks/bench_adaptation.py` and `checkpoints/adapters/README.md`: on requests
-whose start and exact target are both collision-free (what `crossgrasp.adaptation.evaluate` holds out) the adapter
+whose start and exact target are both collision-free (what `crossgrasp.eval.adapter` holds out) the adapter
 self-collides as rarely as the Jacobian adapter (<= 0.3 %); on contact requests it learns to stop on part of the bank
 but does not generalise to held-out ones, which would need far more contact data than this budget can search.
 

@@ -44,6 +44,7 @@ from tensordict import TensorDictBase
 from crossgrasp import keys
 from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload, save_adapter
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
+from crossgrasp.eval.episodes import evaluate_policy, json_safe, test_episodes
 from crossgrasp.hands import load_hand
 from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.models.factory import action_bounds
@@ -51,7 +52,6 @@ from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
 from crossgrasp.training.env import make_grasp_env, make_train_env, make_worker_env
-from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
 from crossgrasp.training.policy import load_weights, model_config, read_policy, save_policy
 
 __all__ = [

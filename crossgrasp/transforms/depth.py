@@ -52,7 +52,7 @@ class DepthSceneTransform(Transform):
         self.rng = np.random.default_rng(seed)
 
     def reseed(self, seed: int) -> None:
-        """Restart the point picking's random stream (`crossgrasp.training.evaluate.reseed_episode`)."""
+        """Restart the point picking's random stream (`crossgrasp.eval.episodes.reseed_episode`)."""
         self.rng = np.random.default_rng(seed)
 
     def _pick(self, n_obj: int, n_tab: int) -> tuple[np.ndarray, np.ndarray]:

@@ -118,7 +118,7 @@ class IBSTransform(_PointFeatureTransform):
         self._samplers: list[IBSSampler] = []
 
     def reseed(self, seed: int) -> None:
-        """Restart every batch item's resampling stream from `seed` (`crossgrasp.training.evaluate.reseed_episode`)."""
+        """Restart every batch item's resampling stream from `seed` (`crossgrasp.eval.episodes.reseed_episode`)."""
         self.seed = seed
         for i, sampler in enumerate(self._samplers):
             sampler.rng = np.random.default_rng(seed + i)
@@ -208,7 +208,7 @@ class ContactMapTransform(_PointFeatureTransform):
         self.rng = np.random.default_rng(seed)
 
     def reseed(self, seed: int) -> None:
-        """Restart the point picking's random stream (`crossgrasp.training.evaluate.reseed_episode`)."""
+        """Restart the point picking's random stream (`crossgrasp.eval.episodes.reseed_episode`)."""
         self.rng = np.random.default_rng(seed)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:

@@ -33,7 +33,7 @@ train:              # crossgrasp.adaptation.train_adapter keyword arguments (Tra
   sample_reuse: 8
   pool_batches: 16
   seed: 0
-eval:               # held-out reachable requests, start and exact target collision-free (crossgrasp.adaptation.evaluate)
+eval:               # held-out reachable requests, start and exact target collision-free (crossgrasp.eval.adapter)
   samples: 2048
   seed: 12345
 out: runs/transfer/shadow   # adapter.pt (the adapter), train.pt (resumable training state), report.json
