@@ -74,9 +74,9 @@ def sac_update(run: TrainingRun) -> dict[str, float]:
 def evaluate(run: TrainingRun, *, progress: bool = False) -> dict:
     """The deterministic policy on the held-out episodes of `eval`; kept in the state, ``eval.json``, and beside the
     policy and adapter it measured (``policies/<frames>/``)."""
+    from crossgrasp.eval.episodes import evaluate_policy, test_episodes
     from crossgrasp.objects import load_object_set
     from crossgrasp.training.env import make_train_env
-    from crossgrasp.training.evaluate import evaluate_policy, test_episodes
 
     e, state = run.config.eval, run.state
     if run.eval_env is None:

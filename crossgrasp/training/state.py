@@ -52,7 +52,7 @@ class TrainState:
 
     def write_json(self, name: str, data) -> None:
         """`out/name` as strict JSON (NaN as null), atomically."""
-        from crossgrasp.training.evaluate import json_safe
+        from crossgrasp.eval.episodes import json_safe
 
         atomic_write_bytes(self.out / name, json.dumps(json_safe(data), indent=1).encode())
 
