@@ -7,7 +7,8 @@
 - `evaluate_adapter` (`crossgrasp.adaptation.evaluate`): held-out key point residual and self-collision rate.
 
 Modules: `learned` (the network), `requests` (adapter inputs: FK key points, `sample_requests`, the request pool),
-`contacts` (requests whose exact change penetrates), `losses` (L_point, L_self), `train` (recipe, loop, command line),
+`contacts` (requests whose exact change penetrates), `losses` (L_point, L_self), `train` (settings, loop),
+`recipe` (transfer recipes), `transfer` (`run_transfer`: a new hand's adapter from a recipe, `crossgrasp transfer`),
 `optim_ik`, `checkpoint`, `evaluate`.
 
 All share the interface of `crossgrasp.hands.jacobian.JacobianAdapter`: `adapter(qpos (B, C), key_points (B, 2K+1, 3),

@@ -19,7 +19,7 @@ from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.train import TrainSettings
 from crossgrasp.config import list_recipes, load_config, recipe_path, setting
 
-__all__ = ["AdapterNetwork", "TransferEval", "TransferRecipe", "load_transfer_recipe"]
+__all__ = ["AdapterNetwork", "TransferEval", "TransferRecipe", "load_transfer_recipe", "transfer_recipe_file"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,8 +66,18 @@ def load_transfer_recipe(
     Raises:
         crossgrasp.config.ConfigError: the recipe or an override does not fit `TransferRecipe`.
     """
+    pre = [f"hand={hand}"] if hand is not None else []
+    return load_config(TransferRecipe, transfer_recipe_file(path, hand=hand), [*pre, *overrides])
+
+
+def transfer_recipe_file(path: str | Path | None = None, *, hand: str | None = None) -> Path:
+    """The file `load_transfer_recipe` reads: `path` (a file, or a shipped name such as ``transfer/allegro``), or
+    without it ``transfer/<hand name>`` if it is shipped, else ``transfer/default``.
+
+    Raises:
+        crossgrasp.config.ConfigError: no such recipe (the message lists the shipped ones).
+    """
     if path is None:
         name = Path(hand).stem if hand else "default"
         path = f"transfer/{name}" if name in list_recipes("transfer") else "transfer/default"
-    pre = [f"hand={hand}"] if hand is not None else []
-    return load_config(TransferRecipe, recipe_path(path, "transfer"), [*pre, *overrides])
+    return recipe_path(path, "transfer")

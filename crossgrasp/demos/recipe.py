@@ -4,7 +4,7 @@ Sections: ``hand``, ``objects`` (``set``; ``every``: take every n-th object of t
 ``synth`` (`SynthConfig`), ``select`` (the `SynthOptions` of the run: how many grasps per object, rounds, the Q1
 threshold), ``sim`` (`SimConfig`: the physics and the lift test that validates each grasp), ``seed``, ``workers``,
 ``out`` (the store's root). Read by `crossgrasp.config.load_config`: unknown keys, wrong types and values out of range
-are refused before any work starts.
+are refused before any work starts. `synth_job` turns a recipe into a run ready to go (its hand, objects and store).
 
 Example:
     >>> load_synth_recipe(hand="shadow", overrides=["objects.limit=2"]).limit
@@ -15,13 +15,19 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from crossgrasp.config import load_config, recipe_path, setting
-from crossgrasp.demos.pipeline import SynthOptions
+from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
+from crossgrasp.demos.store import GraspStore
 from crossgrasp.demos.synthesis import SynthConfig
+from crossgrasp.hands.spec import HandSpec
 from crossgrasp.sim.world import SimConfig
 
-__all__ = ["SynthRecipe", "SynthRecipeConfig", "load_synth_recipe", "recipe_objects"]
+if TYPE_CHECKING:
+    from crossgrasp.objects.sets import ObjectSet
+
+__all__ = ["SynthJob", "SynthRecipe", "SynthRecipeConfig", "load_synth_recipe", "recipe_objects", "synth_job"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,3 +111,38 @@ def recipe_objects(recipe: SynthRecipe, *, set_name: str | None = None, limit: i
     names = full.names[:: max(recipe.every, 1)]
     limit = recipe.limit if limit is None else limit
     return full.subset(names[:limit] if limit is not None else names)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthJob:
+    """A synthesis run ready to go (`synth_job`): the recipe, its hand, its objects and the store they go into."""
+
+    recipe: SynthRecipe
+    spec: HandSpec
+    objects: ObjectSet
+    store: GraspStore
+
+    def run(self, *, progress: bool = False) -> dict:
+        """`synthesize_objects` of the objects the store does not hold yet, with the recipe's options and workers.
+
+        Returns:
+            This run's statistics (objects_done, grasps, proposed, validated, skipped, seconds, grasps_per_minute,
+            kept_per_validated) and under ``store`` the store's summary after it (`GraspStore.summary`).
+        """
+        stats = synthesize_objects(
+            self.spec, self.objects, self.store, self.recipe.options, workers=self.recipe.workers, progress=progress
+        )
+        return {**stats, "store": self.store.summary()}
+
+
+def synth_job(recipe: SynthRecipe) -> SynthJob:
+    """The recipe's hand, its objects (`recipe_objects`) and its store (``recipe.out/<hand>``).
+
+    Raises:
+        ValueError: an unknown hand or object set (the message lists the valid ones); HandSpecError: a hand YAML
+            that does not load.
+    """
+    from crossgrasp.hands import load_hand
+
+    spec = load_hand(recipe.hand)
+    return SynthJob(recipe=recipe, spec=spec, objects=recipe_objects(recipe), store=GraspStore(recipe.out, spec.name))

@@ -1,14 +1,27 @@
-"""Cross-check a hand's kinematics between PyBullet and `HandKinematics` (used by `crossgrasp hands check`)."""
+"""Cross-check a hand's kinematics between PyBullet and `HandKinematics` (`crossgrasp hands check`).
+
+Example:
+    >>> report = check_hand("allegro")
+    >>> report.ok and report.fk_error < 1e-5
+    True
+"""
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
+import pybullet
 import torch
 
+from crossgrasp.hands.check import HandReport, check_hand_model
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.sim.hand import FloatingHand, make_client
 
-__all__ = ["fk_agreement"]
+__all__ = ["FK_TOLERANCE", "check_hand", "fk_agreement"]
+
+FK_TOLERANCE = 1e-5  # m: PyBullet and pytorch_kinematics agree to float precision on a sound URDF
 
 
 def fk_agreement(kin: HandKinematics, samples: int = 5, seed: int = 0) -> float:
@@ -29,3 +42,21 @@ def fk_agreement(kin: HandKinematics, samples: int = 5, seed: int = 0) -> float:
         return err
     finally:
         client.disconnect()
+
+
+def check_hand(name_or_path: str | Path, *, tolerance: float = FK_TOLERANCE) -> HandReport:
+    """`crossgrasp.hands.check.check_hand_model`, then PyBullet loads the URDF and its link positions are compared
+    with pytorch_kinematics' (`fk_agreement`); a URDF PyBullet cannot load, or a disagreement over `tolerance` (m),
+    is an error of the report. Never raises for a bad hand description."""
+    report = check_hand_model(name_or_path)
+    if not report.ok:
+        return report
+    assert report.kin is not None
+    try:
+        err = fk_agreement(report.kin)
+    except pybullet.error as exc:  # PyBullet reports load failures as a bare "error" exception
+        return dataclasses.replace(report, errors=(f"PyBullet could not load {report.kin.spec.urdf_path}: {exc}",))
+    errors = ()
+    if err > tolerance:
+        errors = (f"PyBullet and pytorch_kinematics disagree on link positions by {err:.2e} m",)
+    return dataclasses.replace(report, fk_error=err, errors=errors)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_learning_curve", "plot_run_comparison", "plot_success_by_object", "read_scalar"]
+__all__ = ["plot_learning_curve", "plot_run_comparison", "plot_runs", "plot_success_by_object", "read_scalar"]
 
 
 def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -126,6 +126,27 @@ def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list
     ax_sr.legend(fontsize=8)
     ax_sr.set_title("deterministic policy on each run's held-out episodes")
     return _save(fig, out)
+
+
+def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: list[str] | None = None) -> Path:
+    """One run: its learning curve (`plot_learning_curve`, at ``RUN/learning_curve.png`` unless `out`); several: their
+    comparison (`plot_run_comparison`, which needs `out`).
+
+    Raises:
+        FileNotFoundError: a run that is not a folder.
+        ValueError: several runs without `out`, or labels that do not match the runs.
+    """
+    runs = [Path(r) for r in runs]
+    if not runs:
+        raise ValueError("no run to plot")
+    bad = [str(r) for r in runs if not r.is_dir()]
+    if bad:
+        raise FileNotFoundError(f"{', '.join(bad)}: not a training run's folder")
+    if len(runs) == 1:
+        return plot_learning_curve(runs[0], out or runs[0] / "learning_curve.png")
+    if out is None:
+        raise ValueError("comparing several runs needs an output path for the PNG")
+    return plot_run_comparison(runs, out, labels=labels)
 
 
 def success_grid(records: dict[str, list[dict]]) -> tuple[list[str], list[str], np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ import torch
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
 
-__all__ = ["draw_hand", "render_gallery", "render_hand", "save_figure"]
+__all__ = ["draw_hand", "render_gallery", "render_hand", "render_shipped_gallery", "save_figure"]
 
 COMPONENT_COLOURS = ["#9e9e9e", "#e41a1c", "#377eb8", "#4daf4a", "#984ea3", "#ff7f00", "#a65628", "#f781bf"]
 
@@ -91,3 +91,10 @@ def render_gallery(specs: Sequence[HandSpec], out: str | Path) -> Path:
         draw_hand(fig.add_subplot(rows, cols, i + 1, projection="3d"), spec, num_points=3000)
     fig.suptitle("crossgrasp hands (rest pose, hand frame; o middle phalanx, * fingertip, x palm centre)", fontsize=11)
     return save_figure(fig, out)
+
+
+def render_shipped_gallery(out: str | Path) -> Path:
+    """`render_gallery` of every shipped hand (`crossgrasp.hands.list_hands`)."""
+    from crossgrasp.hands.registry import list_hands, load_hand
+
+    return render_gallery([load_hand(n) for n in list_hands()], out)

@@ -1,5 +1,8 @@
 """A picture of the IBS: a hand, an object on the table, and the IBS between them coloured by hand component.
 
+`render_ibs` draws a given scene; `ibs_picture` poses a hand (by name) before an object of a set (by name) and draws
+that (`crossgrasp ibs show`).
+
 Example:
     >>> from crossgrasp.objects import load_object_set
     >>> from crossgrasp.envs.static_scene import make_static_scene
@@ -17,11 +20,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from crossgrasp.envs.static_scene import StaticScene
+from crossgrasp.envs.static_scene import StaticScene, make_static_scene
 from crossgrasp.geometry.ibs import IBS, IBSConfig, IBSSampler
 from crossgrasp.viz.hands import COMPONENT_COLOURS, save_figure
 
-__all__ = ["render_ibs"]
+__all__ = ["ibs_picture", "render_ibs"]
 
 
 def render_ibs(
@@ -77,3 +80,28 @@ def render_ibs(
         fontsize=10,
     )
     return save_figure(fig, out)
+
+
+def ibs_picture(
+    hand: str,
+    object_name: str,
+    out: str | Path,
+    *,
+    objects: str = "ycb",
+    distance: float = 0.08,
+    elevation: float = 40.0,
+    azimuth: float = 20.0,
+) -> Path:
+    """`render_ibs` of `hand` (a name or a YAML path) posed with its palm centre `distance` (m) from the centre of
+    `object_name` of the set `objects`, palm facing it from `elevation` and `azimuth` (degrees).
+
+    Raises:
+        ValueError: an unknown hand, object set or object (the message lists valid names), or `distance` <= 0.
+    """
+    from crossgrasp.objects import load_object_set
+
+    if not distance > 0:
+        raise ValueError(f"distance must be > 0 (m), got {distance}")
+    asset = load_object_set(objects).get(object_name)
+    scene = make_static_scene(hand, asset, distance=distance, elevation_deg=elevation, azimuth_deg=azimuth)
+    return render_ibs(scene, out)

@@ -51,6 +51,7 @@ convex mesh by a collision margin of about 1 mm, so its ``getClosestPoints`` dis
 gaps: the presets leave at least about 3 mm between non-adjacent links at rest (see :func:`rest_pose_clearances`).
 """
 
+from crossgrasp.hands.procedural.files import PRESETS, write_preset
 from crossgrasp.hands.procedural.geometry import _capsule_mesh as _capsule_mesh
 from crossgrasp.hands.procedural.kinematics import link_transforms, rest_pose_clearances
 from crossgrasp.hands.procedural.model import _build as _build
@@ -63,6 +64,7 @@ __all__ = [
     "BUCHHOLZ_1992",
     "JOINT_KINDS",
     "MANO_REFERENCES",
+    "PRESETS",
     "FingerParams",
     "HandParams",
     "JointParams",
@@ -75,4 +77,5 @@ __all__ = [
     "rest_pose_clearances",
     "rutgers_like",
     "urdf_text",
+    "write_preset",
 ]

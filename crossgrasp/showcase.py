@@ -1,0 +1,137 @@
+"""The main job available today (`crossgrasp demo`), as steps that each return what they found.
+
+1. `shipped_hands`: every shipped hand's summary (fingers, DOF, key point size, links, self-collision at rest);
+2. `crossgrasp.viz.hands.render_shipped_gallery` and `crossgrasp.viz.ibs.ibs_picture`: the hand gallery and an IBS;
+3. `scripted_grasps`: one fixed scripted side grasp of a YCB object per hand, judged by the lift test (no policy);
+4. `demonstration_gif`: an interpolated demonstration of a synthesised Shadow grasp (the shipped grasp store);
+5. `policy_demo`: the shipped policy (trained on Shadow only) driving Shadow and a transferred hand on a YCB object.
+
+Steps 4 and 5 need the shipped data (``data/grasps``, ``checkpoints/``: `crossgrasp.paths`) and return None without it.
+The caller (the `demo` verb) prints each step's result as it arrives.
+
+Example:
+    >>> [h.spec.name for h in shipped_hands()][:2]
+    ['allegro', 'mano']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from crossgrasp.hands.check import HandSummary, summarize_hand
+from crossgrasp.paths import GRASP_STORE, SHIPPED_ADAPTERS, SHIPPED_POLICY, find_shipped
+
+__all__ = [
+    "DEMO_OBJECT",
+    "TRANSFER_HAND",
+    "PolicyDemo",
+    "ScriptedGrasp",
+    "demonstration_gif",
+    "policy_demo",
+    "scripted_grasps",
+    "shipped_hands",
+]
+
+DEMO_OBJECT = "005_tomato_soup_can"  # the YCB object of the IBS picture and the scripted grasps
+TRANSFER_HAND = "schunk_svh"  # the hand the shipped policy drives through its transfer adapter
+
+
+def shipped_hands() -> list[HandSummary]:
+    """`summarize_hand` of every shipped hand, by name."""
+    from crossgrasp.hands import list_hands
+
+    return [summarize_hand(name) for name in list_hands()]
+
+
+@dataclasses.dataclass(frozen=True)
+class ScriptedGrasp:
+    """The lift test after a scripted side grasp: did the object stay in the hand, how far it rose (m)."""
+
+    hand: str
+    success: bool
+    rise: float
+    touching_joints: int
+
+
+def scripted_grasps(object_name: str = DEMO_OBJECT) -> list[ScriptedGrasp]:
+    """One fixed scripted side grasp of YCB `object_name` per shipped hand, then the lift test (close, squeeze, lift
+    0.6 m; pass at 0.2 m). No policy is involved: finding a grasp that holds, for every hand, is the policy's job."""
+    import torch
+
+    from crossgrasp.hands import HandKinematics, list_hands, load_hand
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.sim.scripted import scripted_side_grasp
+    from crossgrasp.sim.world import GraspWorld
+
+    asset = load_object_set("ycb").get(object_name)
+    results = []
+    for name in list_hands():
+        spec = load_hand(name)
+        world = GraspWorld(spec)
+        try:
+            world.set_object(asset.urdf_path())
+            kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float64)
+            result = world.lift_test(scripted_side_grasp(world, kin))
+        finally:
+            world.close()
+        results.append(ScriptedGrasp(name, bool(result.success), float(result.rise), int(result.touching_joints)))
+    return results
+
+
+def demonstration_gif(out: str | Path, *, hand: str = "shadow", tries: int = 3) -> dict[str, Any] | None:
+    """`crossgrasp.demos.export.save_demo_gif` of the shipped grasps of `hand` (the first of `tries` demos that
+    lifts); None when the shipped grasp store has no grasps of it."""
+    from crossgrasp.demos.export import save_demo_gif
+    from crossgrasp.demos.store import GraspStore
+    from crossgrasp.hands import load_hand
+
+    root = find_shipped(GRASP_STORE)
+    spec = load_hand(hand)
+    if root is None or not (root / spec.name).is_dir():
+        return None
+    return save_demo_gif(spec, GraspStore(root, spec.name), out, tries=tries)
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyDemo:
+    """The shipped policy on one YCB object: what it is, and `crossgrasp.training.evaluate.evaluate_policy_file`'s
+    result per hand (``success_rate``, ``episodes``, ``mean_q1``, ``gif``, ...)."""
+
+    policy: Path
+    frames: Any
+    updates: Any
+    object: str
+    poses: tuple[int, ...]
+    results: dict[str, dict]
+
+
+def policy_demo(out: str | Path, *, object_index: int = 2, poses: tuple[int, ...] = (0, 9)) -> PolicyDemo | None:
+    """The shipped policy on YCB object `object_index` at test `poses`: the Shadow hand through its co-trained
+    adapter, and `TRANSFER_HAND` through its transfer adapter, with a GIF each (``out/policy_<hand>.gif``). None
+    when the policy is not shipped here."""
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.paths import shipped_path
+    from crossgrasp.training.evaluate import evaluate_policy_file
+    from crossgrasp.training.policy import read_policy
+
+    policy = find_shipped(SHIPPED_POLICY)
+    if policy is None:
+        return None
+    out = Path(out)
+    adapters = {
+        "shadow": policy.parent / "adapter.pt",
+        TRANSFER_HAND: shipped_path(f"{SHIPPED_ADAPTERS}/{TRANSFER_HAND}.pt"),
+    }
+    counters = read_policy(policy)["meta"].get("counters", {})
+    results = {}
+    for hand, adapter in adapters.items():
+        results[hand] = evaluate_policy_file(
+            str(policy), hand, adapter=str(adapter), objects="ycb", object_limit=object_index + 1, poses=poses,
+            gif=str(out / f"policy_{hand}.gif"), episodes_of=[object_index],
+        )  # fmt: skip
+    return PolicyDemo(
+        policy=policy, frames=counters.get("frames", "?"), updates=counters.get("updates", "?"),
+        object=load_object_set("ycb").names[object_index], poses=tuple(poses), results=results,
+    )  # fmt: skip
