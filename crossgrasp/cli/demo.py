@@ -1,0 +1,68 @@
+"""`crossgrasp demo`: the main job available today, printed step by step (`crossgrasp.showcase`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from crossgrasp.cli.args import add_verb
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(verbs) -> None:
+    """`demo [--out DIR]`."""
+    demo = add_verb(verbs, "demo", help="run the main job available today")
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="the folder for its pictures and GIFs")
+    demo.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from crossgrasp import showcase
+    from crossgrasp.viz.hands import render_shipped_gallery
+    from crossgrasp.viz.ibs import ibs_picture
+
+    out: Path = args.out
+    print("crossgrasp demo: the shipped hands, a demonstration, and the shipped policy driving two hands")
+    print(f"{'hand':<12}{'K':>3}{'DOF':>5}{'s_key':>7}{'links':>7}{'L_self(rest)':>14}")
+    for h in showcase.shipped_hands():
+        s = h.spec
+        print(f"{s.name:<12}{s.num_fingers:>3}{s.dof:>5}{s.key_dim:>7}{h.num_links:>7}{h.rest_self_collision:>14.2e}")
+    print(f"gallery: {render_shipped_gallery(out / 'hand_gallery.png')}")
+    print(f"IBS picture: {ibs_picture('shadow', showcase.DEMO_OBJECT, out / 'ibs.png')}")
+
+    print(
+        f"one fixed scripted side grasp of YCB {showcase.DEMO_OBJECT} per hand, then the lift test (close, squeeze, lift 0.6 m;"
+    )
+    print("pass at 0.2 m). No policy is involved: finding a grasp that holds, for every hand, is the policy's job.")
+    for g in showcase.scripted_grasps():
+        verdict = "holds" if g.success else "drops"
+        print(f"  {g.hand:<12}{verdict:>6}  object rose {g.rise:+.3f} m, {g.touching_joints} joints touching")
+
+    gif = showcase.demonstration_gif(out / "demo_shadow.gif")
+    if gif is None:
+        print("no shipped Shadow grasps (data/grasps/shadow): skipping the demonstration GIF")
+    else:
+        verdict = "lifted it" if gif["success"] else "did not lift it"
+        print("an interpolated demonstration of a synthesised Shadow grasp (data/grasps), as a GIF:")
+        print(
+            f"{gif['path']}: shadow on {gif['object']}, grasp {gif['grasp']}: {gif['steps']:.0f} steps, {verdict} "
+            f"(demo {gif['tried']} of the {gif['tries']} tried)"
+        )
+
+    p = showcase.policy_demo(out)
+    if p is None:
+        print("no shipped policy (checkpoints/policy/shadow_cpu/policy.pt): skipping the policy demo")
+        return 0
+    print(
+        f"the shipped policy ({p.policy.parent}: trained on Shadow only, {p.frames} frames, {p.updates} SAC updates) "
+        f"on YCB {p.object}, test poses {list(p.poses)}:"
+    )
+    for hand, res in p.results.items():
+        q1 = res["mean_q1"]
+        print(
+            f"  {hand:<12} success {res['success_rate'] * 100:5.1f} % of {res['episodes']}, mean Q1 "
+            + ("-" if q1 != q1 else f"{q1:.3f}")
+            + f", GIF {res['gif']['path']}"
+        )
+    return 0

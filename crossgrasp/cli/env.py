@@ -1,0 +1,37 @@
+"""`crossgrasp env check`: a few random episodes of the grasping environment, its speed and the flags seen."""
+
+from __future__ import annotations
+
+import argparse
+
+from crossgrasp.cli.args import add_verb, at_least
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(verbs) -> None:
+    """`env` and its action `check`."""
+    env = add_verb(verbs, "env", help="the grasping environment")
+    actions = env.add_subparsers(dest="action", required=True, metavar="ACTION")
+    check = add_verb(actions, "check", help="run a few random episodes; print steps/s and the flags seen")
+    check.add_argument("--hand", default="shadow", help="a hand name or YAML path")
+    check.add_argument("--objects", default="smoke", help="an object set name")
+    check.add_argument("--split", default="train", choices=["train", "test"])
+    check.add_argument("--episodes", type=at_least(1), default=3)
+    check.add_argument("--max-steps", type=at_least(1), default=50, help="steps per episode (truncation)")
+    check.add_argument("--seed", type=int, default=0)
+    env.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from crossgrasp.envs.check import check_env
+
+    r = check_env(
+        args.hand, objects=args.objects, split=args.split, episodes=args.episodes, max_steps=args.max_steps,
+        seed=args.seed,
+    )  # fmt: skip
+    print(
+        f"OK: {r.steps} steps in {r.episodes} episodes, {r.steps_per_s:.0f} steps/s (episode resets and lift tests included)"
+    )
+    print("flags: " + ", ".join(f"{k}={v}" for k, v in r.flags.items()))
+    return 0
