@@ -58,8 +58,8 @@ def main() -> None:
     ap.add_argument("overrides", nargs="*", help="section.field=value recipe overrides")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from crossgrasp.training.replay import transition_bytes
     from crossgrasp.training import Trainer, load_train_config
+    from crossgrasp.training.replay import transition_bytes
 
     out = Path(os.environ.get("TMPDIR", "/tmp")) / "bench_training"
     base = [f"checkpoint.out={out}", "demos.episodes=0", "eval.every_frames=0", "log.wandb=false",

@@ -33,17 +33,17 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
+    from crossgrasp.training.trainer import training_objects
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from crossgrasp import keys
     from crossgrasp.adaptation.checkpoint import load_adapter
-    from crossgrasp.training.replay import DemoSeededReplay
     from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.hands import load_hand
     from crossgrasp.training import load_train_config
     from crossgrasp.training.env import make_train_env
     from crossgrasp.training.policy import load_policy
-    from crossgrasp.training.trainer import training_objects
+    from crossgrasp.training.replay import DemoSeededReplay
 
     torch.set_num_threads(1)
     cfg = load_train_config(args.recipe)

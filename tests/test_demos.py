@@ -18,7 +18,6 @@ from crossgrasp.demos import GraspSynthesizer, ObjectSDF, SynthConfig
 from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
 from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
 from crossgrasp.demos.recipe import load_synth_recipe, recipe_objects
-from crossgrasp.training.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.demos.store import GraspStore, GraspStoreError, ObjectGrasps
 from crossgrasp.demos.synthesis import rotvec_matrix
 from crossgrasp.demos.validate import GraspValidator
@@ -28,6 +27,7 @@ from crossgrasp.objects import load_object_set
 from crossgrasp.objects.procedural import box_mesh
 from crossgrasp.objects.query import MeshQuery
 from crossgrasp.sim.world import GraspWorld, SimConfig
+from crossgrasp.training.replay import DemoSeededReplay, transition_bytes
 
 ROOT = Path(__file__).resolve().parent.parent
 
