@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from crossgrasp.eval import episodes, success_interval, summarize_episodes
-from crossgrasp.eval.paths import checkout_root, in_checkout
 from crossgrasp.eval.verb_table1 import main
+from crossgrasp.paths import checkout_root, in_checkout
 
 ROOT = Path(__file__).resolve().parent.parent
 POLICY = ROOT / "checkpoints" / "policy" / "shadow_cpu" / "policy.pt"

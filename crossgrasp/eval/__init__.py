@@ -6,7 +6,7 @@
 - `runner`: `run_table1`, the paper's Table 1 per hand in resumable, provenance-stamped chunks of objects.
 - `report`: `table1_report` and `plot_table1` for a result file's finished chunks, beside the paper's row (`PAPER`).
 - `adapter`: `evaluate_adapter` on held-out requests (`held_out_requests`, `collision_free_poses`).
-- `paths`: `checkout_root`, `in_checkout`: result files name paths relative to the checkout.
+- `crossgrasp.paths.checkout_root`, `in_checkout` (re-exported): result files name paths relative to the checkout.
 - `verb_table1`: the `table1` command line (`build_parser`, `main`).
 
 Example:
@@ -28,7 +28,6 @@ from crossgrasp.eval.episodes import (
     summarize_episodes,
     test_episodes,
 )
-from crossgrasp.eval.paths import checkout_root, in_checkout
 from crossgrasp.eval.report import PAPER, hand_records, load_table1, plot_table1, table1_report
 from crossgrasp.eval.runner import (
     DEFAULT_POLICY,
@@ -42,6 +41,7 @@ from crossgrasp.eval.runner import (
     refuse_other_files,
     run_table1,
 )
+from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = [
     "DEFAULT_POLICY",

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from crossgrasp import keys
-from crossgrasp.eval.paths import checkout_root, in_checkout
+from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = [
     "NUM_TEST_POSES",

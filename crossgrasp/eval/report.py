@@ -16,8 +16,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from crossgrasp.eval.episodes import success_interval, summarize_episodes
-from crossgrasp.eval.paths import checkout_root, in_checkout
 from crossgrasp.eval.runner import DEFAULT_POLICY, object_spans, read_chunks
+from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = ["PAPER", "hand_records", "load_table1", "plot_table1", "table1_report"]
 

@@ -33,7 +33,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from crossgrasp.eval.episodes import NUM_TEST_POSES, json_safe, summarize_episodes
-from crossgrasp.eval.paths import checkout_root, in_checkout
+from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = [
     "DEFAULT_POLICY",
