@@ -55,12 +55,14 @@ bench: $(STAMP)
 gallery: $(STAMP)
 	$(BIN)/crossgrasp hands gallery --out docs/img/hand_gallery.png
 
-# Table 1 on the whole YCB test split (73 objects x 24 poses x 5 hands, ~6 h of 2 cores), in chunks of 4 objects
-# written as they finish: stop it at any time and run it again to go on. Then the table and the per-object heat map.
-TABLE1 := --objects 73 --poses $$(seq 0 23) --episode-seed 1 --chunk 4 --out benchmarks/results/table1_full.json
+# Table 1 on the whole YCB test split (recipes/eval/table1.yaml: 73 objects x 24 poses x 5 hands, ~6 h of 2 cores), in
+# chunks of 4 objects written as they finish: stop it at any time and run it again to go on. Then the table and the
+# per-object heat map.
+TABLE1 := eval/table1
+# ATEN_CPU_CAPABILITY=avx2: the committed records ran torch's AVX2 kernels (an AVX-512 machine rounds differently).
 table1: $(STAMP)
-	$(BIN)/python benchmarks/eval_policy.py $(TABLE1) --resume --workers 2
-	$(BIN)/python benchmarks/eval_policy.py $(TABLE1) --report --plot docs/img/table1_full.png
+	ATEN_CPU_CAPABILITY=avx2 $(BIN)/crossgrasp table1 $(TABLE1) --resume
+	$(BIN)/crossgrasp table1 $(TABLE1) --report --plot docs/img/table1_full.png
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

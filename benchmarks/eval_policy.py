@@ -1,16 +1,15 @@
-"""Table 1 of the paper for a trained policy (`make table1`): a thin wrapper of `crossgrasp.eval.verb_table1`.
+"""Table 1 of the paper for a trained policy: `crossgrasp table1` (kept so that older commands still run).
 
-    python benchmarks/eval_policy.py --policy checkpoints/policy/shadow_cpu/policy.pt --objects 8 \\
-        --poses 0 3 9 14 18 23 --workers 2 --out benchmarks/results/policy_eval.json
+    python benchmarks/eval_policy.py --objects 8 --poses 0 3 9 14 18 23 --workers 2 --out benchmarks/results/q.json
 
-Same options as `python -m crossgrasp.eval.verb_table1 --help`; a settings error is one line on stderr, exit 2.
+Same arguments as `crossgrasp table1 --help`; a settings error is one line on stderr, exit 2.
 """
 
 from __future__ import annotations
 
 import sys
 
-from crossgrasp.eval.verb_table1 import run_main
+from crossgrasp.cli import main
 
 if __name__ == "__main__":
-    sys.exit(run_main())
+    sys.exit(main(["table1", *sys.argv[1:]]))

@@ -13,7 +13,6 @@ import pytest
 import torch
 
 from crossgrasp.eval import episodes, success_interval, summarize_episodes
-from crossgrasp.eval.verb_table1 import main
 from crossgrasp.paths import checkout_root, in_checkout
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -104,20 +103,29 @@ def test_seeded_episodes_give_the_same_records_alone_as_after_others():
 # the Table 1 runner
 
 
+def main(argv: list[str]) -> int:
+    """`crossgrasp table1 ARGV` with its errors raised (the CLI's handler would print them as one line)."""
+    from crossgrasp.cli import build_parser
+
+    args = build_parser().parse_args(["table1", *argv])
+    return args.handler(args)
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["--hands", "shadow", "nohand"], r"--hands: \['nohand'\] is not a list of shipped hands; valid hands: "),
-        (["--hands"], "--hands: none is not a list of shipped hands"),
-        (["--objects", "0"], r"--objects must be in 1\.\.73 \(the YCB test objects\), got 0"),
-        (["--poses", "3", "24"], r"--poses must be indices in 0\.\.23 \(the fixed test poses\), got \[3, 24\]"),
-        (["--max-steps", "0"], "--max-steps must be >= 1, got 0"),
-        (["--workers", "0"], "--workers must be >= 1"),
-        (["--chunk", "-1", "--episode-seed", "1"], "--chunk must be >= 0"),
+        (["--objects", "0"], r"objects: 0 is out of range: valid values are >= 1 and <= 73"),
+        (["--poses", "3", "24"], r"poses: 24 is out of range: valid values are >= 0 and < 24"),
+        (["--max-steps", "0"], "max_steps: 0 is out of range: valid values are >= 1"),
+        (["--workers", "0"], "workers: 0 is out of range"),
+        (["--chunk", "-1", "--episode-seed", "1"], "chunk: -1 is out of range"),
         (["--chunk", "1"], "--chunk 1 needs --episode-seed"),
         (["--resume"], "--resume needs --out"),
-        (["--report"], "--report needs --out"),
+        (["--report"], "--report needs a result file"),
         (["--policy", "nowhere.pt"], "--policy: no policy file at nowhere.pt"),
+        (["objects=2", "bogus=1"], "unknown key 'bogus'"),
+        (["objects=1e3"], "objects: '1000.0' is not an integer"),
     ],
 )
 def test_table1_settings_errors_name_the_option(argv, message):

@@ -15,6 +15,7 @@ crossgrasp train RECIPE [--resume] [key=value ...]   SAC training (recipes/train
 crossgrasp plot-run RUN_DIR... [--out PNG]  the learning curve of a training run (eval.json, log/), or runs compared
 crossgrasp evaluate --policy PT --hand NAME [--adapter PT] [--objects SET] [--object-limit N] [--poses ...]
                                            success rate and mean Q1 on the fixed test poses
+crossgrasp table1 [RECIPE] [--resume | --report] [key=value ...]   Table 1 on the YCB test split (recipes/eval/)
 crossgrasp demo [--out DIR]                the main job available today: the hands, a demonstration, the policy
 
 Each verb module (`crossgrasp.cli.hands`, ...) has ``add_parser(verbs)`` and ``run(args) -> int``; the library does
@@ -31,12 +32,24 @@ import logging
 import sys
 import traceback
 
-from crossgrasp.cli import demo, demos, env, evaluate, hands, ibs, plot_run, synth, train, transfer
+from crossgrasp.cli import demo, demos, env, evaluate, hands, ibs, plot_run, synth, table1, train, transfer
 from crossgrasp.cli.args import Parser, UsageError
 
 __all__ = ["EXPECTED_ERRORS", "VERBS", "build_parser", "error_line", "main"]
 
-VERBS = (hands, env, ibs, transfer, synth, demos, train, plot_run, evaluate, demo)  # in the order --help lists them
+VERBS = (
+    hands,
+    env,
+    ibs,
+    transfer,
+    synth,
+    demos,
+    train,
+    plot_run,
+    evaluate,
+    table1,
+    demo,
+)  # in the order --help lists them
 
 # Expected failures: the library's own errors (ConfigError, HandSpecError, UrdfError, CheckpointError,
 # GraspStoreError, InvalidMeshError) are all ValueErrors; KeyError is a registry's unknown name.

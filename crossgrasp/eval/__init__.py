@@ -7,7 +7,7 @@
 - `report`: `table1_report` and `plot_table1` for a result file's finished chunks, beside the paper's row (`PAPER`).
 - `adapter`: `evaluate_adapter` on held-out requests (`held_out_requests`, `collision_free_poses`).
 - `crossgrasp.paths.checkout_root`, `in_checkout` (re-exported): result files name paths relative to the checkout.
-- `verb_table1`: the `table1` command line (`build_parser`, `main`).
+- `recipe`: `Table1Recipe`, `load_table1_recipe` (recipes/eval/; the command is `crossgrasp table1`).
 
 Example:
     >>> from crossgrasp.eval import success_interval

@@ -16,7 +16,7 @@ A result file holds:
 
 Resuming refuses a file made with other settings, and chunks measured with another policy or adapter file or with
 other CPU kernels than torch would use now (the records would not be those of one run). Settings errors raise
-`ValueError` naming the command-line option (`crossgrasp.eval.verb_table1`), the value and what is valid.
+`ValueError` naming the setting (`crossgrasp.eval.recipe`, `crossgrasp table1`), the value and what is valid.
 
 Example:
     >>> object_spans(10, 4)
