@@ -12,7 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from crossgrasp.adaptation.recipe import load_transfer_recipe
 from crossgrasp.config import ConfigError, list_recipes, recipe_path
+from crossgrasp.demos.recipe import load_synth_recipe
+from crossgrasp.eval.recipe import load_table1_recipe
 from crossgrasp.training.config import load_train_config
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -20,6 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 # kind -> (its loader: (recipe, overrides) -> the config, a shipped recipe of the kind)
 KINDS = {
     "train": (load_train_config, "train/smoke"),
+    "synth": (lambda recipe, overrides: load_synth_recipe(recipe, overrides=overrides), "synth/shadow"),
+    "transfer": (lambda recipe, overrides: load_transfer_recipe(recipe, overrides=overrides), "transfer/allegro"),
+    "eval": (load_table1_recipe, "eval/table1"),
 }
 
 
@@ -43,6 +49,15 @@ ACCEPTED = [
     ("train", "eval.poses=[0, 7]", "eval.poses", (0, 7)),  # a tuple field: the list becomes a tuple
     ("train", "observation.ibs.num_points=32", "observation.ibs.num_points", 32),  # a nested section
     ("train", "sac.init_policy=null", "sac.init_policy", None),
+    ("synth", "select.min_q1=5e-2", "options.min_q1", 0.05),
+    ("synth", "objects.limit=3", "limit", 3),
+    ("synth", "sim.object_mass=0.2", "options.sim.object_mass", 0.2),
+    ("transfer", "train.lr=1e-3", "train.lr", 0.001),
+    ("transfer", "train.updates=2000", "train.updates", 2000),
+    ("transfer", "adapter.hidden=[64, 64]", "adapter.hidden", (64, 64)),
+    ("eval", "objects=4", "objects", 4),
+    ("eval", "poses=[0, 9]", "poses", (0, 9)),
+    ("eval", "episode_seed=null", "episode_seed", None),
 ]
 
 # (kind, override, what the ConfigError says: a regex)
@@ -69,6 +84,20 @@ REFUSED = [
     ("train", "demos.start=middle", r"demos\.start: 'middle' is not one of: 'initial', 'pregrasp'"),
     ("train", "collector.workers=3", r"collector\.frames_per_batch \(16\) must be a multiple of collector\.workers"),
     ("train", "nonsense", r"override 'nonsense' is not of the form key=value"),
+    ("synth", "select.grasps_per_object=abc", r"select\.grasps_per_object: 'abc' is not an integer"),
+    ("synth", "objects.limit=-1", r"objects\.limit: -1 is out of range: valid values are >= 0"),
+    ("synth", "workers=0", r"workers: 0 is out of range: valid values are >= 1"),
+    ("synth", "select.bogus=1", r"unknown key 'select\.bogus'; valid keys here: grasps_per_object"),
+    ("synth", "synth.batch=1e3", r"synth\.batch: .* is not an integer"),
+    ("transfer", "train.updates=-5", r"train\.updates: -5 is out of range: valid values are >= 1"),
+    ("transfer", "train.lr=fast", r"train\.lr: 'fast' is not a number"),
+    ("transfer", "adapter.structure=tree", r"adapter\.structure: 'tree' is not one of: 'finger'"),
+    ("transfer", "trian.updates=5", r"unknown key 'trian'; valid keys here: hand, adapter, train, eval, out"),
+    ("eval", "objects=0", r"objects: 0 is out of range: valid values are >= 1 and <= 73"),
+    ("eval", "poses=[3, 24]", r"poses: 24 is out of range"),
+    ("eval", "workers=-2", r"workers: -2 is out of range: valid values are >= 1"),
+    ("eval", "chunk=two", r"chunk: 'two' is not an integer"),
+    ("eval", "polcy=x.pt", r"unknown key 'polcy'; valid keys here: policy"),
 ]
 
 
