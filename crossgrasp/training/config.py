@@ -101,7 +101,7 @@ class SACSettings:
         0, ge=0
     )  # critic-only updates on the demo buffer before the first frame (the actor waits)
     bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
-    # (crossgrasp.training.loss); True: plain SACLoss on the summed reward (runs before 2026-12-14 trained so)
+    # (crossgrasp.training.loss); True: plain SACLoss on the summed reward
     init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
 
 

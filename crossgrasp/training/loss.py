@@ -4,7 +4,7 @@ The predecessor's critic has a head per reward term and does not bootstrap the r
 section 5): the reaching reward shapes each step but is never summed over the future. Bootstrapped, it dominates the
 return: a hand that keeps touching the object pays up to +0.25 x 40 per component per step, so hovering in contact
 without stopping is worth up to 60 / (1 - gamma) = 6,000, against the one-off 1000 Q1 + 150 (~400) of a stop and a lift,
-and SAC learns not to stop (run v3: the clone stopped in 79 % of the held-out episodes, 21 % after 30k frames).
+and SAC learns not to stop (RESULTS.md, "Training and Table 1", measures it).
 
 The critic (`make_critic(..., reach_head=True)`) writes Q(s, a) = Q_grasp + Q_reach and Q_reach; the targets are
 
