@@ -120,8 +120,9 @@ def main() -> None:
     text = json.dumps(result, indent=1)
     print(text)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + "\n")
+        from crossgrasp.io import atomic_write_text
+
+        atomic_write_text(args.out, text + "\n")
 
 
 if __name__ == "__main__":

@@ -126,8 +126,8 @@ def main() -> None:
                 "objects": "ycb", "object_limit": args.objects, "poses": args.poses, "max_steps": args.max_steps,
                 "episode_seed": args.episode_seed, "episodes_of": list(objs),
             }))  # fmt: skip
-    from crossgrasp.objects.cache import atomic_write_bytes
-    from crossgrasp.training.evaluate import json_safe, summarize_episodes
+    from crossgrasp.io import atomic_write_json
+    from crossgrasp.training.evaluate import summarize_episodes
 
     done: dict = {}
 
@@ -146,7 +146,7 @@ def main() -> None:
             "results": [done[h] for h in args.hands if h in done],
             "chunks": chunks,
         }
-        atomic_write_bytes(args.out, json.dumps(json_safe(data), indent=1).encode())
+        atomic_write_json(args.out, data)
 
     for hand in args.hands:
         merge(hand)

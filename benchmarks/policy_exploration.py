@@ -13,7 +13,6 @@ policy's spread on 256 demo states (mean pre-tanh `scale` per action group) and 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,9 +95,9 @@ def main() -> None:
         }  # fmt: skip
         print("spread", result["spread"])
     if args.out:
-        from crossgrasp.objects.cache import atomic_write_bytes
+        from crossgrasp.io import atomic_write_json
 
-        atomic_write_bytes(args.out, json.dumps(result, indent=1).encode())
+        atomic_write_json(args.out, result)
 
 
 if __name__ == "__main__":

@@ -296,8 +296,6 @@ RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 
 
 def _transfer(args) -> int:
-    import json
-
     import torch
     import yaml
 
@@ -305,7 +303,7 @@ def _transfer(args) -> int:
     from crossgrasp.adaptation.evaluate import evaluate_adapter
     from crossgrasp.adaptation.train import adapter_meta
     from crossgrasp.hands import HandKinematics, load_hand
-    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.io import atomic_write_json
     from crossgrasp.provenance import code_version
 
     spec = load_hand(args.hand)
@@ -347,7 +345,7 @@ def _transfer(args) -> int:
     ev = recipe.get("eval") or {}
     report = evaluate_adapter(kin, adapter, samples=int(ev.get("samples", 2048)), seed=int(ev.get("seed", 12345)))
     report.update({k: meta[k] for k in ("recipe", "updates", "code", "hand", "train_seconds", "contact_bank")})
-    atomic_write_bytes(out / "report.json", json.dumps(report, indent=2).encode())
+    atomic_write_json(out / "report.json", report, indent=2)
     print(
         f"adapter: {out / 'adapter.pt'}\n"
         f"held-out reachable requests: median residual {100 * report['median_residual']:.1f}% of the request "
@@ -393,7 +391,7 @@ def _synth(args) -> int:
 
 
 def _train(args) -> int:
-    from crossgrasp.adaptation.checkpoint import CheckpointError
+    from crossgrasp.io import CheckpointError
     from crossgrasp.training import Trainer, load_train_config
 
     try:
@@ -416,13 +414,10 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
-    import json
-
     import torch
 
-    from crossgrasp.adaptation.checkpoint import CheckpointError
-    from crossgrasp.objects.cache import atomic_write_bytes
-    from crossgrasp.training.evaluate import evaluate_policy_file, json_safe
+    from crossgrasp.io import CheckpointError, atomic_write_json
+    from crossgrasp.training.evaluate import evaluate_policy_file
 
     if args.threads < 1:
         print(f"error: --threads must be >= 1, got {args.threads}")
@@ -438,7 +433,7 @@ def _evaluate(args) -> int:
         print(f"error: {exc}")
         return 2
     if args.out is not None:
-        atomic_write_bytes(args.out, json.dumps(json_safe(result), indent=1).encode())
+        atomic_write_json(args.out, result)
     print(
         f"{result['hand']} on {result['objects']} ({result['episodes']} episodes): success "
         f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes {result['mean_q1']:.3f}"
@@ -447,15 +442,13 @@ def _evaluate(args) -> int:
 
 
 def _demos(args) -> int:
-    import json
-
     from crossgrasp.demos.episodes import DemoConfig
     from crossgrasp.demos.record import RecordConfig, record_demos
     from crossgrasp.demos.store import GraspStore
     from crossgrasp.geometry.ibs import IBSConfig
     from crossgrasp.hands import load_hand
+    from crossgrasp.io import atomic_write_json
     from crossgrasp.objects import load_object_set
-    from crossgrasp.objects.cache import atomic_write_bytes
 
     spec = load_hand(args.hand)
     store = GraspStore(args.store, spec.name)
@@ -515,7 +508,7 @@ def _demos(args) -> int:
     from crossgrasp.demos.replay import transition_bytes
 
     stats["transition_bytes"] = transition_bytes(data)
-    atomic_write_bytes(out / "expert.json", json.dumps(stats, indent=2).encode())
+    atomic_write_json(out / "expert.json", stats, indent=2)
     print(
         f"{stats['episodes']} demonstrations of {spec.name} on {stats['objects']} objects: expert success "
         f"{100 * stats['success_rate']:.1f}% ({stats['successes']}), {stats['steps']} transitions "

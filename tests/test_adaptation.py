@@ -8,7 +8,6 @@ import pytest
 import torch
 
 from crossgrasp.adaptation import (
-    CheckpointError,
     FingerKeyPoints,
     LearnedAdapter,
     OptimisationIK,
@@ -21,6 +20,7 @@ from crossgrasp.adaptation.checkpoint import read_checkpoint
 from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests, find_contact_starts
 from crossgrasp.adaptation.losses import point_error
 from crossgrasp.hands import HandKinematics, load_hand
+from crossgrasp.io import TMP_PREFIX, CheckpointError
 
 THR = COLLISION_THRESHOLD
 ROOT = Path(__file__).resolve().parents[1]
@@ -254,7 +254,7 @@ def test_save_load_round_trip(kins, tmp_path):
             p.add_(0.1 * torch.randn_like(p))
     path = tmp_path / "sub" / "shadow.pt"
     save_adapter(path, adapter, {"updates": 7, "note": "round trip"})
-    assert not list(path.parent.glob(".*.tmp"))  # the temporary file was renamed away
+    assert not list(path.parent.glob(f"{TMP_PREFIX}*"))  # the temporary file was renamed away
     loaded = load_adapter(path, kin.spec)
     assert loaded.meta == {"updates": 7, "note": "round trip"} and not loaded.training
     req = sample_requests(kin, 16, torch.Generator().manual_seed(7))

@@ -14,6 +14,7 @@ import pytest
 import trimesh
 
 import crossgrasp.objects as objects_pkg
+from crossgrasp.io import atomic_write_bytes
 from crossgrasp.objects import (
     InvalidMeshError,
     MeshQuery,
@@ -426,7 +427,7 @@ def test_cache_writes_are_atomic(tmp_path):
     assert leftovers == []
     # A failing writer leaves nothing behind and the old file intact.
     target = tmp_path / "x" / "f.bin"
-    cache_mod.atomic_write_bytes(target, b"old")
+    atomic_write_bytes(target, b"old")
 
     class Boom(Exception):
         pass

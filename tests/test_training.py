@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
+from crossgrasp.adaptation.checkpoint import load_adapter
+from crossgrasp.io import CheckpointError
 from crossgrasp.training import Trainer, load_train_config
 from crossgrasp.training.policy import load_policy, read_policy
 

@@ -22,14 +22,13 @@ Example:
 
 from __future__ import annotations
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter, save_adapter
+from crossgrasp.adaptation.checkpoint import load_adapter, save_adapter
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.optim_ik import OptimisationIK
 from crossgrasp.adaptation.requests import FingerKeyPoints, Requests, sample_requests
 from crossgrasp.adaptation.train import TrainSettings, train_adapter
 
 __all__ = [
-    "CheckpointError",
     "FingerKeyPoints",
     "LearnedAdapter",
     "OptimisationIK",

@@ -10,7 +10,8 @@ A checkpoint is one `torch.save` file holding plain data only, so it loads with 
 
 `load_adapter` refuses a checkpoint for another hand (name, DOF or finger count), one whose tensors do not have the
 shapes the architecture in its config needs, and a file that is not a readable checkpoint (truncated, corrupt, not a
-torch file), each with a `CheckpointError` (a `ValueError`) that says what was expected and what was found.
+torch file), each with a `crossgrasp.io.CheckpointError` (a `ValueError`) that says what was expected and what was
+found. The file is written and read through `crossgrasp.io` (`atomic_torch_save`, `load_payload`).
 
 Example:
     >>> import tempfile, os
@@ -27,41 +28,18 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
-from pathlib import Path
 from typing import Any
 
 import torch
 
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.io import CheckpointError, atomic_torch_save, load_payload
 
-__all__ = ["FORMAT", "CheckpointError", "atomic_torch_save", "load_adapter", "read_checkpoint", "save_adapter"]
+__all__ = ["FORMAT", "load_adapter", "read_checkpoint", "save_adapter"]
 
 FORMAT = "crossgrasp.learned_adapter"
 VERSION = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used: unreadable, not an adapter checkpoint, or for another hand / architecture."""
-
-
-def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
-    """`torch.save(obj)` to a temporary file next to `path`, fsync, then `os.replace`: readers never see half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it 0600
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _json(value: Any, what: str) -> str:
@@ -93,27 +71,6 @@ def save_adapter(path: str | os.PathLike, adapter: LearnedAdapter, meta: dict | 
     """Write `adapter` (weights, normalisation, architecture, hand identity) and the JSON-able `meta` to `path`,
     atomically (a temporary file, then `os.replace`)."""
     atomic_torch_save(checkpoint_payload(adapter, meta), path)
-
-
-def load_payload(path: str | os.PathLike, fmt: str, what: str, *, weights_only: bool) -> dict:
-    """A torch file's dict whose "format" is `fmt`; `what` names the kind with its article ("an adapter checkpoint").
-
-    Raises `FileNotFoundError` when the file is missing and `CheckpointError` when it cannot be read (truncated,
-    corrupt, not a torch file) or is another kind of file."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no file at {path} (expected {what})")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=weights_only)
-    except Exception as e:  # truncated zip, bad pickle, not a torch file at all, disallowed globals, ...
-        first = str(e).splitlines()[0] if str(e) else ""
-        raise CheckpointError(
-            f"{path}: unreadable, not {what} (truncated, corrupt, or not a torch file): {type(e).__name__}: {first}"
-        ) from None
-    if not isinstance(payload, dict) or payload.get("format") != fmt:
-        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-        raise CheckpointError(f"{path} is not {what}: expected format {fmt!r}, found {found!r}")
-    return payload
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict:

@@ -28,8 +28,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from crossgrasp.adaptation.checkpoint import CheckpointError
 from crossgrasp.hands.kinematics import HandKinematics
+from crossgrasp.io import CheckpointError
 
 __all__ = ["FingerKeyPoints", "RequestPool", "Requests", "cat_requests", "sample_requests"]
 

@@ -64,19 +64,14 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from crossgrasp.adaptation.checkpoint import (
-    CheckpointError,
-    adapter_from_payload,
-    atomic_torch_save,
-    checkpoint_payload,
-    read_checkpoint,
-)
+from crossgrasp.adaptation.checkpoint import adapter_from_payload, checkpoint_payload, read_checkpoint
 from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests, find_contact_starts
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.losses import point_error, point_loss, self_collision_loss
 from crossgrasp.adaptation.requests import FingerKeyPoints, RequestPool, Requests, cat_requests, sample_requests
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.io import CheckpointError, atomic_torch_save
 
 # the names moved to requests / contacts / losses stay importable from here
 __all__ = [

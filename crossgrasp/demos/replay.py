@@ -5,7 +5,8 @@ from both in proportion to how full they are. `DemoSeededReplay` does that with 
 `TensorDictReplayBuffer`s: `extend` writes to the env buffer, `extend_demos` to the demo buffer, and `sample(B)` draws
 round(B * n_demo / (n_demo + n_env)) transitions from the demos and the rest from the env buffer (`sample(B,
 terminal_share=f)` draws the share f of each part from that buffer's terminal transitions). `save` writes both
-(TorchRL's `dumps`) into a temporary folder that replaces the target in one rename; `load` reads them back.
+(TorchRL's `dumps`) into a temporary folder that replaces the target (`crossgrasp.io.atomic_dir`); `load` reads
+them back.
 `transition_bytes` measures a transition so that a recipe can state its memory budget.
 
 Example:
@@ -22,13 +23,13 @@ Example:
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+
+from crossgrasp.io import atomic_dir, old_dir
 
 __all__ = ["DemoSeededReplay", "make_buffer", "transition_bytes"]
 
@@ -127,27 +128,14 @@ class DemoSeededReplay:
         return torch.cat(parts) if len(parts) > 1 else parts[0]
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write both buffers under `path` (a folder), replacing an older copy in one rename."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp."))
-        try:
+        """Write both buffers under `path` (a folder), built beside it and swapped in (`crossgrasp.io.atomic_dir`):
+        an interrupted save leaves the older copy complete."""
+        with atomic_dir(path) as tmp:
             for name, rb in (("env", self.env), ("demo", self.demo)):
                 if len(rb):
                     rb.dumps(tmp / name)
             lines = [f"{name} {len(rb)} {rb.storage.max_size}" for name, rb in (("env", self.env), ("demo", self.demo))]
             (tmp / "sizes.txt").write_text("\n".join(lines) + "\n")
-            old = None
-            if path.exists():
-                old = path.with_name(f".{path.name}.old")
-                shutil.rmtree(old, ignore_errors=True)
-                os.replace(path, old)
-            os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
 
     def load(self, path: str | os.PathLike, parts: tuple[str, ...] = ("env", "demo")) -> None:
         """Read buffers written by `save` (into buffers of any capacity that holds them); `parts` picks which
@@ -155,7 +143,7 @@ class DemoSeededReplay:
         path = Path(path)
         sizes_file = path / "sizes.txt"
         if not sizes_file.exists():
-            old = path.with_name(f".{path.name}.old")
+            old = old_dir(path)
             hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
             raise FileNotFoundError(f"{path} is not a saved DemoSeededReplay: {sizes_file} is missing{hint}")
         sizes = {}

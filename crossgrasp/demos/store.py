@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crossgrasp.objects.cache import atomic_write_bytes
+from crossgrasp.io import atomic_write_bytes
 
 __all__ = ["GraspStore", "GraspStoreError", "ObjectGrasps"]
 

@@ -2,9 +2,9 @@
 
 Every entry is named by a key: the sha256 of the mesh's vertex and face bytes, the processing parameters (as sorted
 JSON) and `CACHE_VERSION`. A changed mesh, a changed parameter or a new cache format therefore never reads a stale
-entry; it simply misses. Every write is atomic: a file is written to a temporary file in the same directory, flushed,
-fsynced and moved into place with `os.replace`; a multi-file entry (a folder) is built in a temporary folder and
-renamed into place, with a `manifest.json` that records the size and sha256 of each file. A reader that finds a
+entry; it simply misses. Every write is atomic (`crossgrasp.io`): a file is written to a temporary file in the same
+directory, flushed, fsynced and moved into place with `os.replace`; a multi-file entry (a folder) is built in a
+temporary folder and renamed into place, with a `manifest.json` that records the size and sha256 of each file. A reader that finds a
 truncated or otherwise corrupt entry logs a warning, removes it and rebuilds it. Processes that miss the same entry
 at once build it once: the first holds an advisory lock (`flock` on `<root>/objects/.locks/<kind>/<entry>.lock`) while it
 builds, the others wait on it and then read its entry.
@@ -27,8 +27,6 @@ import json
 import logging
 import os
 import shutil
-import tempfile
-import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -40,12 +38,12 @@ try:
 except ImportError:  # not POSIX: entries are still atomic, only a concurrent miss builds twice
     fcntl = None
 
+from crossgrasp.io import atomic_write_bytes, fsync_dir, fsync_tree, remove_tree, temp_dir_beside
 from crossgrasp.provenance import file_sha256
 
 __all__ = [
     "CACHE_VERSION",
     "CorruptCacheEntry",
-    "atomic_write_bytes",
     "cache_root",
     "content_key",
     "load_or_build_dir",
@@ -58,9 +56,6 @@ log = logging.getLogger(__name__)
 CACHE_VERSION = 1
 """Bumped whenever the layout or meaning of a cache entry changes: old entries are then never read."""
 
-_TMP_PREFIX = ".tmp-"
-_FILE_MODE = 0o644
-_DIR_MODE = 0o755
 _MANIFEST = "manifest.json"
 
 
@@ -101,37 +96,6 @@ def content_key(
     h.update((mesh_digest or "").encode())
     h.update(mesh_bytes)
     return h.hexdigest()
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every filesystem lets a folder be opened for fsync
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` atomically: temp file in the same folder, fsync, `os.replace`.
-
-    A reader sees either the old file, no file, or the complete new file; never a partial one.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_TMP_PREFIX + path.name + ".")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _FILE_MODE)  # mkstemp makes it private (0600); cache entries are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)
 
 
 @contextlib.contextmanager
@@ -228,16 +192,6 @@ def _verify_dir(path: Path) -> dict[str, Any]:
     return manifest
 
 
-def _remove_tree(path: Path) -> None:
-    """Remove a folder, first renaming it aside so that readers never see it half-deleted."""
-    aside = path.with_name(f"{_TMP_PREFIX}stale-{path.name}-{uuid.uuid4().hex[:8]}")
-    try:
-        os.replace(path, aside)
-    except FileNotFoundError:
-        return
-    shutil.rmtree(aside, ignore_errors=True)
-
-
 def load_or_build_dir(
     kind: str,
     label: str,
@@ -276,31 +230,25 @@ def _read_dir(path: Path) -> dict[str, Any] | None:
         manifest = _verify_dir(path)
     except CorruptCacheEntry as err:
         log.warning("corrupt cache entry %s (%s); rebuilding it", path, err)
-        _remove_tree(path)
+        remove_tree(path)
         return None
     log.debug("cache hit %s", path)
     return manifest.get("meta", {})
 
 
 def _build_dir(path: Path, key: str, build: Callable[[Path], dict[str, Any]]) -> tuple[Path, dict[str, Any]]:
-    """Build the folder entry in a temporary folder and rename it into place (the caller holds its build lock)."""
+    """Build the folder entry in a temporary folder and rename it into place (the caller holds its build lock).
+
+    Unlike `crossgrasp.io.atomic_dir`, a sound entry that another process renamed into place first is kept (the two
+    are the same content), and only a corrupt one is replaced."""
     parent = path.parent
-    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=_TMP_PREFIX + path.name + "."))
+    tmp = temp_dir_beside(path)
     try:
-        os.chmod(tmp, _DIR_MODE)
         meta = build(tmp)
-        files = {}
-        for f in sorted(tmp.iterdir()):
-            with open(f, "rb") as fh:
-                os.fsync(fh.fileno())
-            files[f.name] = {"size": f.stat().st_size, "sha256": file_sha256(f)}
+        files = {f.name: {"size": f.stat().st_size, "sha256": file_sha256(f)} for f in sorted(tmp.iterdir())}
         manifest = {"version": CACHE_VERSION, "key": key, "files": files, "meta": meta}
-        data = json.dumps(manifest, indent=1, sort_keys=True).encode()
-        with open(tmp / _MANIFEST, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        _fsync_dir(tmp)
+        (tmp / _MANIFEST).write_bytes(json.dumps(manifest, indent=1, sort_keys=True).encode())
+        fsync_tree(tmp)
         try:
             os.replace(tmp, path)
         except OSError:
@@ -310,9 +258,9 @@ def _build_dir(path: Path, key: str, build: Callable[[Path], dict[str, Any]]) ->
                 shutil.rmtree(tmp, ignore_errors=True)
                 return path, manifest.get("meta", {})
             except CorruptCacheEntry:
-                _remove_tree(path)
+                remove_tree(path)
                 os.replace(tmp, path)
-        _fsync_dir(parent)
+        fsync_dir(parent)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

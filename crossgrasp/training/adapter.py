@@ -23,12 +23,13 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from crossgrasp import keys
-from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
+from crossgrasp.adaptation.checkpoint import load_adapter
 from crossgrasp.adaptation.learned import LearnedAdapter
 from crossgrasp.adaptation.requests import FingerKeyPoints, RequestPool, Requests, cat_requests
 from crossgrasp.adaptation.train import AdapterUpdate, TrainSettings, new_adapter, search_contact_bank
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.io import CheckpointError
 from crossgrasp.training.config import AdapterSettings
 
 __all__ = ["CoTrainedAdapter", "SharedAdapter", "policy_requests"]

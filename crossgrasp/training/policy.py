@@ -13,9 +13,9 @@ import os
 
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload
 from crossgrasp.hands import load_hand
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.io import CheckpointError, atomic_torch_save, load_payload
 from crossgrasp.models import ModelConfig, make_actor
 from crossgrasp.provenance import code_version
 

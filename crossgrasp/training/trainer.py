@@ -42,16 +42,16 @@ import torch
 from tensordict import TensorDictBase
 
 from crossgrasp import keys
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload, save_adapter
+from crossgrasp.adaptation.checkpoint import save_adapter
 from crossgrasp.demos.replay import DemoSeededReplay, transition_bytes
 from crossgrasp.hands import load_hand
+from crossgrasp.io import CheckpointError, atomic_torch_save, atomic_write_json, load_payload
 from crossgrasp.models import make_actor, make_critic, target_entropy
 from crossgrasp.models.factory import action_bounds
-from crossgrasp.objects.cache import atomic_write_bytes
 from crossgrasp.provenance import code_version
 from crossgrasp.training.config import TrainConfig
 from crossgrasp.training.env import make_grasp_env, make_train_env, make_worker_env
-from crossgrasp.training.evaluate import evaluate_policy, json_safe, test_episodes
+from crossgrasp.training.evaluate import evaluate_policy, test_episodes
 from crossgrasp.training.policy import load_weights, model_config, read_policy, save_policy
 
 __all__ = [
@@ -471,7 +471,7 @@ class Trainer:
         self._save_policy(snapshot, last_eval=entry)
         entry["policy"] = str((snapshot / "policy.pt").relative_to(self.out))
         self.evals.append(entry)
-        _atomic_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
+        atomic_write_json(self.out / "eval.json", {"objects": e.objects, "poses": e.poses, "history": self.evals})
         return entry
 
     # -- the loop --------------------------------------------------------------------------------------------------
@@ -486,12 +486,12 @@ class Trainer:
             log.info("resumed at %s", self.counters)
         elif not len(self.replay.demo):
             stats = self.seed_demos()
-            (self.out / "demos.json").write_text(json.dumps({k: v for k, v in stats.items() if k != "per_object"}))
+            atomic_write_json(self.out / "demos.json", {k: stats[k] for k in stats if k != "per_object"}, indent=None)
         if self.counters["bc_updates"] < cfg.sac.bc_updates:
             bc = self.pretrain_bc()
             if bc:
                 log.info("behaviour cloning: %s", bc)
-                _atomic_json(self.out / "bc.json", {**bc, "updates": self.counters["bc_updates"]})
+                atomic_write_json(self.out / "bc.json", {**bc, "updates": self.counters["bc_updates"]})
                 if cfg.eval.every_frames and not self.evals:  # the clone alone, before any SAC update
                     log.info("evaluation of the cloned policy: %s", self.evaluate())
                 self.save()
@@ -499,7 +499,7 @@ class Trainer:
             warm = self.warm_up_critic()
             if warm:
                 log.info("critic warm-up: %s", warm)
-                _atomic_json(self.out / "critic_warmup.json", {**warm, "updates": self.counters["critic_warmup"]})
+                atomic_write_json(self.out / "critic_warmup.json", {**warm, "updates": self.counters["critic_warmup"]})
                 self.save()
         remaining = cfg.collector.total_frames - self.counters["frames"]
         loggers = [CSVLogger(exp_name="log", log_dir=str(self.out))]
@@ -675,8 +675,3 @@ class Trainer:
         torch.set_rng_state(state["rng"]["torch"])
         np.random.set_state(state["rng"]["numpy"])
         self.env.base_env.rng = state["rng"]["env"]
-
-
-def _atomic_json(path: Path, data) -> None:
-    """JSON (NaN written as null), replacing `path` atomically."""
-    atomic_write_bytes(path, json.dumps(json_safe(data), indent=1).encode())

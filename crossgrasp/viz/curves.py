@@ -46,10 +46,10 @@ def _pyplot():
 
 def _save(fig, out: str | Path) -> Path:
     """The figure as a PNG at `out`, written atomically; the figure is closed."""
-    from crossgrasp.viz.episode import atomic_save
+    from crossgrasp.io import atomic_write_with
 
     fig.tight_layout()
-    out = atomic_save(Path(out), lambda path: fig.savefig(path, format="png", dpi=110))
+    out = atomic_write_with(out, lambda path: fig.savefig(path, format="png", dpi=110))
     _pyplot().close(fig)
     return out
 

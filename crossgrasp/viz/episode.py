@@ -11,17 +11,16 @@ Example:
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
+from crossgrasp.io import atomic_write_with
 from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
 
-__all__ = ["CameraConfig", "atomic_save", "follow_object", "render_rgb", "save_gif", "save_png"]
+__all__ = ["CameraConfig", "follow_object", "render_rgb", "save_gif", "save_png"]
 
 
 def render_rgb(client, config: CameraConfig) -> np.ndarray:
@@ -46,22 +45,6 @@ def follow_object(world, *, width: int = 320, height: int = 240) -> np.ndarray:
     return render_rgb(world.client, cam)
 
 
-def atomic_save(out: Path, save) -> Path:
-    """Write a file through `save(tmp_path)` into a temporary file beside `out`, then rename it onto `out`."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
-    os.close(fd)
-    try:
-        save(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is an ordinary file
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
-
-
 def save_gif(frames: Sequence[np.ndarray], out: str | Path, *, fps: float = 20.0) -> Path:
     """Write (H, W, 3) uint8 frames as a looping GIF (atomically)."""
     if not len(frames):
@@ -74,11 +57,11 @@ def save_gif(frames: Sequence[np.ndarray], out: str | Path, *, fps: float = 20.0
             optimize=True,
         )  # fmt: skip
 
-    return atomic_save(Path(out), save)
+    return atomic_write_with(out, save)
 
 
 def save_png(frame: np.ndarray, out: str | Path) -> Path:
     """Write one (H, W, 3) uint8 frame as a PNG (atomically)."""
-    return atomic_save(
-        Path(out), lambda path: Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(path, format="PNG")
+    return atomic_write_with(
+        out, lambda path: Image.fromarray(np.asarray(frame, dtype=np.uint8)).save(path, format="PNG")
     )

@@ -6,8 +6,6 @@ each finger), key points marked (p_0 black, middle phalanges as circles, fingert
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,6 +18,7 @@ import torch
 
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.io import atomic_write_with
 
 __all__ = ["draw_hand", "render_gallery", "render_hand", "save_figure"]
 
@@ -27,19 +26,12 @@ COMPONENT_COLOURS = ["#9e9e9e", "#e41a1c", "#377eb8", "#4daf4a", "#984ea3", "#ff
 
 
 def save_figure(fig, out: str | Path, dpi: int = 110) -> Path:
-    """Write a figure atomically (temp file + rename), so a half-written PNG is never left behind."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=out.name, suffix=".png", dir=out.parent)
-    os.close(fd)
+    """Write a figure as a PNG atomically (`crossgrasp.io.atomic_write_with`), so a half-written PNG is never left
+    behind; the figure is closed."""
     try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-        os.replace(tmp, out)
+        return atomic_write_with(out, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight"))
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         plt.close(fig)
-    return out
 
 
 def draw_hand(ax, spec: HandSpec, q: np.ndarray | None = None, *, num_points: int = 4000) -> None:
