@@ -4,7 +4,8 @@
 - `policy`: `CrossHandPolicy`, the transformer policy over key point and IBS tokens.
 - `critic`: `CrossHandCritic`, Q(s, a) on the same kind of encoder.
 - `variants`: the ablations "concat" (UNI+IBS) and "single" (joint-space, one hand).
-- `factory`: `ModelConfig`, `make_actor` (`ProbabilisticActor` + `TanhNormal`), `make_critic` (`ValueOperator`).
+- `config`: `ModelConfig`, every size of the networks and the bounds of their action.
+- `factory`: `make_actor` (`ProbabilisticActor` + `TanhNormal`), `make_critic` (`ValueOperator`).
 
 Example:
     >>> from crossgrasp.models import ModelConfig, make_actor
@@ -16,10 +17,9 @@ Example:
 
 from __future__ import annotations
 
+from crossgrasp.models.config import VARIANTS, ModelConfig
 from crossgrasp.models.critic import CrossHandCritic
 from crossgrasp.models.factory import (
-    VARIANTS,
-    ModelConfig,
     ReachSplitCritic,
     joint_bounds,
     make_actor,

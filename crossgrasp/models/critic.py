@@ -8,7 +8,7 @@ SACLoss makes the twin critics (`num_qvalue_nets=2`) from one such module.
 
 Example:
     >>> import torch
-    >>> from crossgrasp.models.factory import ModelConfig
+    >>> from crossgrasp.models.config import ModelConfig
     >>> q = CrossHandCritic(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
     >>> q(torch.zeros(4, 36), torch.zeros(4, 64, 13), torch.zeros(4, 37)).shape
     torch.Size([4, 1])
@@ -16,16 +16,12 @@ Example:
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 from torch import nn
 
+from crossgrasp.models.config import ModelConfig
 from crossgrasp.models.pointnet import infer_num_fingers
 from crossgrasp.models.policy import TokenEmbedder, TransformerEncoder, _default_config, flatten_batch, mlp
-
-if TYPE_CHECKING:
-    from crossgrasp.models.factory import ModelConfig
 
 __all__ = ["CrossHandCritic", "check_action", "normalise_action"]
 
@@ -56,7 +52,7 @@ class CrossHandCritic(nn.Module):
     `outputs` > 1 gives that many values (..., outputs) from the last layer (the split critic of `make_critic`).
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> q = CrossHandCritic(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64, num_layers=1))
         >>> q(torch.zeros(30), torch.zeros(64, 12), torch.zeros(31)).shape
         torch.Size([1])

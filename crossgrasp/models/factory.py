@@ -1,5 +1,5 @@
-"""`ModelConfig` and the TorchRL factories: `make_actor` (a `ProbabilisticActor` with a `TanhNormal`) and
-`make_critic` (a `ValueOperator`), for every policy variant.
+"""The TorchRL factories: `make_actor` (a `ProbabilisticActor` with a `TanhNormal`) and `make_critic` (a
+`ValueOperator`), for every policy variant of a `crossgrasp.models.config.ModelConfig`, and the action bounds they use.
 
 The networks of the "transformer" and "concat" variants have no parameter whose shape depends on the number of
 fingers K: the same weights drive a 4-finger Allegro and a 5-finger Shadow hand; only the action bounds of the
@@ -28,8 +28,6 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -38,10 +36,9 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
 from crossgrasp import keys
 from crossgrasp.hands import HandSpec, load_hand
+from crossgrasp.models.config import ModelConfig
 
 __all__ = [
-    "VARIANTS",
-    "ModelConfig",
     "ReachSplitCritic",
     "action_bounds",
     "joint_bounds",
@@ -52,88 +49,6 @@ __all__ = [
     "policy_bounds",
     "target_entropy",
 ]
-
-VARIANTS = ("transformer", "concat", "single")
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Every size of the policy and critic networks.
-
-    The defaults are the CPU sizes chosen with `benchmarks/bench_models.py` (results in
-    `benchmarks/results/models.json`): the policy's forward at batch 1, n = 4096, one thread stays under 3 ms, and a
-    SAC update at batch 32, n = 512 costs ~0.15 s on one core. The paper's widths ("paper-like" there) cost ~10x more.
-
-    Attributes:
-        variant: "transformer" (the paper's), "concat" (UNI+IBS: token embeddings concatenated, an MLP instead of the
-            transformer) or "single" (a joint-space policy for one hand: qpos + a global PointNet).
-        d_model: token width.
-        num_layers: transformer encoder layers N.
-        num_heads: attention heads (must divide d_model).
-        ff_dim: the transformer's feed-forward width.
-        point_widths: the shared per-point MLP of the local PointNets (one ReLU layer per width).
-        global_widths: a separate per-point MLP for the global PointNet; None shares `point_widths` (then the global
-            token pools the shared features over all points).
-        key_hidden: hidden width of the per-finger key point MLP (9-D in: 2 key points + r).
-        head_hidden: hidden width of the output heads (per-finger head, the two max-pooling branches, the critic's).
-        concat_hidden: hidden widths of the "concat" variant's MLP.
-        single_hidden: hidden widths of the "single" variant's MLP.
-        max_fingers: the largest K the embeddings cover (the "concat" variant pads to it).
-        unit_vectors: the IBS carries the 6 unit-vector columns (F = K + 14 instead of K + 8).
-        length_scale: lengths in the inputs (m) are divided by it.
-        rotation_scale: rotation vectors (rad) are divided by it.
-        init_scale: the policy's pre-tanh standard deviation for a zero network output.
-        min_scale: the smallest pre-tanh standard deviation.
-        max_keypoint: the bound on each key point displacement coordinate (m) (AdapterTransform's).
-        max_translation: the bound on each dp coordinate (m).
-        max_rotation: the bound on each dr coordinate (rad).
-        max_joint: the bound on each joint change of the "single" variant (rad) (GraspEnv's).
-    """
-
-    variant: str = "transformer"
-    d_model: int = 64
-    num_layers: int = 2
-    num_heads: int = 4
-    ff_dim: int = 128
-    point_widths: tuple[int, ...] = (32, 64)
-    global_widths: tuple[int, ...] | None = None
-    key_hidden: int = 64
-    head_hidden: int = 64
-    concat_hidden: tuple[int, ...] = (512, 256)
-    single_hidden: tuple[int, ...] = (256, 256)
-    max_fingers: int = 5
-    unit_vectors: bool = False
-    length_scale: float = 0.1
-    rotation_scale: float = 1.0
-    init_scale: float = 1.0
-    min_scale: float = 1e-4
-    max_keypoint: float = 0.005
-    max_translation: float = 0.0025
-    max_rotation: float = 0.025
-    max_joint: float = 0.025
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"ModelConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
-        for name in ("d_model", "num_heads", "ff_dim", "key_hidden", "head_hidden", "max_fingers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"ModelConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.num_layers < 0:
-            raise ValueError(f"ModelConfig.num_layers must be >= 0, got {self.num_layers}")
-        if self.d_model % self.num_heads:
-            raise ValueError(f"ModelConfig.num_heads ({self.num_heads}) must divide d_model ({self.d_model})")
-        if not self.point_widths:
-            raise ValueError("ModelConfig.point_widths needs at least one width")
-        for name in ("length_scale", "rotation_scale", "init_scale", "min_scale", "max_keypoint", "max_translation",
-                     "max_rotation", "max_joint"):  # fmt: skip
-            if not getattr(self, name) > 0:
-                raise ValueError(f"ModelConfig.{name} must be > 0, got {getattr(self, name)}")
-        # tuples even when built from YAML lists
-        object.__setattr__(self, "point_widths", tuple(self.point_widths))
-        if self.global_widths is not None:
-            object.__setattr__(self, "global_widths", tuple(self.global_widths))
-        object.__setattr__(self, "concat_hidden", tuple(self.concat_hidden))
-        object.__setattr__(self, "single_hidden", tuple(self.single_hidden))
 
 
 def _spec(hand: str | HandSpec) -> HandSpec:

@@ -20,7 +20,7 @@ distribution, not in the network.
 
 Example:
     >>> import torch
-    >>> from crossgrasp.models.factory import ModelConfig
+    >>> from crossgrasp.models.config import ModelConfig
     >>> net = CrossHandPolicy(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
     >>> loc, scale = net(torch.zeros(3, 36), torch.zeros(3, 128, 13))  # Shadow: K = 5
     >>> loc.shape, scale.shape
@@ -33,15 +33,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
 
+from crossgrasp.models.config import ModelConfig
 from crossgrasp.models.pointnet import IBSEncoder, infer_num_fingers
-
-if TYPE_CHECKING:
-    from crossgrasp.models.factory import ModelConfig
 
 __all__ = [
     "CrossHandPolicy",
@@ -60,11 +57,7 @@ PALM, THUMB, FINGER = 0, 1, 2
 
 
 def _default_config(config: ModelConfig | None) -> ModelConfig:
-    if config is None:
-        from crossgrasp.models.factory import ModelConfig
-
-        return ModelConfig()
-    return config
+    return ModelConfig() if config is None else config
 
 
 def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, *, out_gain: float = 1.0) -> nn.Sequential:
@@ -151,7 +144,7 @@ class TokenEmbedder(nn.Module):
     Returns (forward): tokens (B, 2K + 2 [+ 1], d_model) in the layout of the module docstring, and K.
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> emb = TokenEmbedder(ModelConfig(d_model=32, point_widths=(16, 32)))
         >>> tokens, K = emb(torch.zeros(2, 30), torch.zeros(2, 64, 12))
         >>> tokens.shape, K
@@ -268,7 +261,7 @@ class CrossHandPolicy(nn.Module):
     `config.max_fingers`. Outputs: loc, scale (..., 6K + 7), in the policy's action order.
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> net = CrossHandPolicy(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64, num_layers=1))
         >>> net(torch.zeros(30), torch.zeros(64, 12))[0].shape  # unbatched works too
         torch.Size([31])

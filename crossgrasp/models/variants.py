@@ -13,7 +13,7 @@
 
 Example:
     >>> import torch
-    >>> from crossgrasp.models.factory import ModelConfig
+    >>> from crossgrasp.models.config import ModelConfig
     >>> cfg = ModelConfig(variant="concat", d_model=16, point_widths=(16, 16), concat_hidden=(64,))
     >>> ConcatPolicy(cfg)(torch.zeros(2, 30), torch.zeros(2, 64, 12))[0].shape
     torch.Size([2, 31])
@@ -21,17 +21,13 @@ Example:
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 from torch import nn
 
+from crossgrasp.models.config import ModelConfig
 from crossgrasp.models.critic import check_action, normalise_action
 from crossgrasp.models.pointnet import PointMLP, infer_num_fingers
 from crossgrasp.models.policy import TokenEmbedder, _default_config, flatten_batch, mlp, pre_tanh_scale
-
-if TYPE_CHECKING:
-    from crossgrasp.models.factory import ModelConfig
 
 __all__ = ["ConcatCritic", "ConcatPolicy", "SingleCritic", "SinglePolicy"]
 
@@ -51,7 +47,7 @@ class ConcatPolicy(nn.Module):
         config: sizes; `concat_hidden` sets the MLP, `max_fingers` the padding.
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> net = ConcatPolicy(ModelConfig(d_model=16, point_widths=(16, 16), concat_hidden=(64,)))
         >>> net(torch.zeros(36), torch.zeros(64, 13))[1].shape
         torch.Size([37])
@@ -79,7 +75,7 @@ class ConcatCritic(nn.Module):
     concatenated tokens -> MLP -> Q (..., 1).
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> q = ConcatCritic(ModelConfig(d_model=16, point_widths=(16, 16), concat_hidden=(64,)))
         >>> q(torch.zeros(3, 30), torch.zeros(3, 64, 12), torch.zeros(3, 31)).shape
         torch.Size([3, 1])
@@ -132,7 +128,7 @@ class SinglePolicy(nn.Module):
         config: sizes; `point_widths` for the PointNet, `single_hidden` for the MLP.
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> net = SinglePolicy(16, ModelConfig(variant="single", point_widths=(16, 32), single_hidden=(64,)))
         >>> net(torch.zeros(2, 16), torch.zeros(2, 30), torch.zeros(2, 64, 12))[0].shape
         torch.Size([2, 23])
@@ -155,7 +151,7 @@ class SingleCritic(nn.Module):
     """Q(qpos, s_key, ibs, action) of one hand; the joint-space action [dp, dr, dq, stop] is divided by its bounds.
 
     Example:
-        >>> from crossgrasp.models.factory import ModelConfig
+        >>> from crossgrasp.models.config import ModelConfig
         >>> q = SingleCritic(16, ModelConfig(variant="single", point_widths=(16, 32), single_hidden=(64,)))
         >>> q(torch.zeros(2, 16), torch.zeros(2, 30), torch.zeros(2, 64, 12), torch.zeros(2, 23)).shape
         torch.Size([2, 1])
