@@ -42,6 +42,7 @@ from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD, contact_requests
 from crossgrasp.adaptation.evaluate import held_out_requests
 from crossgrasp.adaptation.losses import point_error
 from crossgrasp.hands import HandKinematics, JacobianAdapter, list_hands, load_hand
+from crossgrasp.layout import ACTION_LAYOUT
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,7 +98,7 @@ def bench_hand(hand: str, args: argparse.Namespace) -> dict:
 
     adapters: dict[str, torch.nn.Module] = {
         "zero": ZeroAdapter(),
-        "jacobian": JacobianAdapter(kin, max_step=0.025),
+        "jacobian": JacobianAdapter(kin, max_step=ACTION_LAYOUT.max_joint),
         "obik": OptimisationIK(kin),
         "obik_sc": OptimisationIK(kin, self_collision=True),
     }

@@ -39,6 +39,7 @@ def main() -> None:
     from crossgrasp.demos.replay import DemoSeededReplay
     from crossgrasp.envs.grasp_env import EnvConfig
     from crossgrasp.hands import load_hand
+    from crossgrasp.layout import ActionLayout
     from crossgrasp.training import load_train_config
     from crossgrasp.training.env import make_train_env
     from crossgrasp.training.policy import load_policy
@@ -86,11 +87,10 @@ def main() -> None:
         actor = load_policy(args.policy, spec, example=batch[:1].clone())
         with torch.no_grad():
             out = actor(batch.exclude("action").clone())
-        K = spec.num_fingers
-        sc = out["scale"]
+        s, sc = ActionLayout.policy_slices(spec.num_fingers), out["scale"]
         result["spread"] = {
-            "key_points": float(sc[:, : 6 * K].mean()), "translation": float(sc[:, 6 * K : 6 * K + 3].mean()),
-            "rotation": float(sc[:, 6 * K + 3 : 6 * K + 6].mean()), "stop": float(sc[:, -1].mean()),
+            "key_points": float(sc[:, s.keypoints].mean()), "translation": float(sc[:, s.dp].mean()),
+            "rotation": float(sc[:, s.dr].mean()), "stop": float(sc[:, s.stop].mean()),
             "log_prob": float(out["action_log_prob"].mean()),
         }  # fmt: skip
         print("spread", result["spread"])

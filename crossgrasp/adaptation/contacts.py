@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 
 from crossgrasp.adaptation.requests import FingerKeyPoints, Requests
 from crossgrasp.hands.kinematics import HandKinematics
+from crossgrasp.layout import ACTION_LAYOUT
 
 __all__ = ["COLLISION_THRESHOLD", "contact_requests", "find_contact_starts"]
 
@@ -34,7 +35,7 @@ def find_contact_starts(
     count: int,
     generator: torch.Generator,
     *,
-    max_joint: float = 0.025,
+    max_joint: float = ACTION_LAYOUT.max_joint,
     chunk: int = 512,
     max_candidates: int = 200_000,
     threshold: float = COLLISION_THRESHOLD,
@@ -78,7 +79,7 @@ def contact_requests(
     batch: int,
     generator: torch.Generator,
     *,
-    max_joint: float = 0.025,
+    max_joint: float = ACTION_LAYOUT.max_joint,
     jitter: float = 0.25,
     stretch: tuple[float, float] = (0.75, 1.25),
     index: torch.Tensor | None = None,

@@ -24,6 +24,7 @@ from torch import nn
 
 from crossgrasp.hands.jacobian import check_adapter_inputs
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.layout import ACTION_LAYOUT
 
 logger = logging.getLogger(__name__)
 
@@ -156,8 +157,8 @@ class LearnedAdapter(nn.Module):
         spec: HandSpec,
         *,
         hidden: Sequence[int] = (96, 96),
-        max_joint: float = 0.025,
-        max_keypoint: float = 0.005,
+        max_joint: float = ACTION_LAYOUT.max_joint,
+        max_keypoint: float = ACTION_LAYOUT.max_keypoint,
         normalize: bool = True,
         activation: str = "relu",
         structure: str = "finger",

@@ -41,6 +41,7 @@ from torch import nn
 from crossgrasp.adaptation.learned import check_adapter_inputs
 from crossgrasp.adaptation.requests import FingerKeyPoints
 from crossgrasp.hands.kinematics import HandKinematics
+from crossgrasp.layout import ACTION_LAYOUT
 
 __all__ = ["OptimisationIK"]
 
@@ -79,7 +80,7 @@ class OptimisationIK(nn.Module):
         self_collision: bool = False,
         iterations: int = 50,
         lr: float = 0.005,
-        max_joint: float = 0.025,
+        max_joint: float = ACTION_LAYOUT.max_joint,
         self_collision_weight: float = 0.01,
     ) -> None:
         super().__init__()

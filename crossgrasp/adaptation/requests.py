@@ -30,6 +30,7 @@ from torch import nn
 
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.io import CheckpointError
+from crossgrasp.layout import ACTION_LAYOUT
 
 __all__ = ["FingerKeyPoints", "RequestPool", "Requests", "cat_requests", "sample_requests"]
 
@@ -108,8 +109,8 @@ def sample_requests(
     generator: torch.Generator,
     *,
     reachable_fraction: float = 0.75,
-    max_joint: float = 0.025,
-    max_keypoint: float = 0.005,
+    max_joint: float = ACTION_LAYOUT.max_joint,
+    max_keypoint: float = ACTION_LAYOUT.max_keypoint,
     scale: str = "uniform",
     paired: bool = True,
     qpos: torch.Tensor | None = None,

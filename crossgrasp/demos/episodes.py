@@ -45,6 +45,7 @@ from torchrl.envs.utils import step_mdp
 from crossgrasp.envs.poses import sample_start_joints, sample_start_pose
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
 from crossgrasp.hands import HandKinematics, load_hand  # noqa: F401  (load_hand: used by the docstring example)
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 
 __all__ = ["DemoConfig", "DemoPlan", "DemoPlanner", "demo_rollout"]
 
@@ -64,7 +65,8 @@ class DemoConfig:
             in this share of the env's `max_steps` (the rest is the slack a policy imitating it has).
         open_amount: the pre-grasp opens each closing joint by this much from the grasp.
         max_translation, max_rotation, max_joint, max_keypoint: per-step bounds (base translation, base rotation
-            angle, joint change, key point displacement coordinate); the plan uses `margin` x each.
+            angle, joint change, key point displacement coordinate; `crossgrasp.layout.ACTION_LAYOUT`'s by default);
+            the plan uses `margin` x each.
         margin: the share of each bound the plan uses (< 1 leaves room for the closed-loop correction).
         settle_steps: zero-motion steps (stop -1) after the closing, for the PD controllers to reach the grasp.
         stop_steps: at most this many stop steps at the end.
@@ -76,10 +78,10 @@ class DemoConfig:
     start_tries: int = 64
     fit_share: float = 0.9
     open_amount: float = 0.4
-    max_translation: float = 0.0025
-    max_rotation: float = 0.025
-    max_joint: float = 0.025
-    max_keypoint: float = 0.005
+    max_translation: float = ACTION_LAYOUT.max_translation
+    max_rotation: float = ACTION_LAYOUT.max_rotation
+    max_joint: float = ACTION_LAYOUT.max_joint
+    max_keypoint: float = ACTION_LAYOUT.max_keypoint
     margin: float = 0.8
     settle_steps: int = 5
     stop_steps: int = 10
@@ -284,15 +286,16 @@ class DemoPlanner:
         plan's end both are zero motion with stop = 1; before it the stop value is -1.
         """
         K, C = self.kin.spec.num_fingers, self.kin.spec.dof
-        if k + 1 >= len(plan.q):
-            return np.concatenate([np.zeros(C + 6), [1.0]]), np.concatenate([np.zeros(6 * K + 6), [1.0]])
+        if k + 1 >= len(plan.q):  # zero motion, stop = 1
+            zero = np.zeros(3)
+            env_action = ActionLayout.join_env(zero, zero, np.zeros(C), [1.0])
+            return env_action, ActionLayout.join_policy(np.zeros((K, 2, 3)), zero, zero, [1.0])
         dq = np.clip(plan.q[k + 1] - q_target, -self.cfg.max_joint, self.cfg.max_joint)
         disp = np.diff(self.key_points(np.stack([q_target, q_target + dq])), axis=0)[0]
         dp = np.clip(plan.root_pos[k + 1] - target_pos, -self.cfg.max_translation, self.cfg.max_translation)
         dr = quat_to_rotvec(matrix_to_quat(quat_to_matrix(plan.root_quat[k + 1]) @ quat_to_matrix(target_quat).T))
         dr = np.clip(dr, -self.cfg.max_rotation, self.cfg.max_rotation)
-        env_action = np.concatenate([dp, dr, dq, [-1.0]])
-        return env_action, np.concatenate([disp.reshape(-1), dp, dr, [-1.0]])
+        return ActionLayout.join_env(dp, dr, dq, [-1.0]), ActionLayout.join_policy(disp, dp, dr, [-1.0])
 
 
 def demo_rollout(

@@ -37,6 +37,7 @@ from crossgrasp.envs.poses import sample_start_joints, sample_start_pose, test_p
 from crossgrasp.envs.specs import done_spec
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 from crossgrasp.objects import ObjectSet, load_object_set
 from crossgrasp.sim.camera import CameraConfig, render_depth
 from crossgrasp.sim.quality import closed_hand_q1
@@ -56,7 +57,8 @@ class EnvConfig:
         radius, radius_jitter: the palm centre starts `radius` x U[1 - jitter, 1 + jitter] from the object centre.
         elevation_range_deg: training elevations; test poses are fixed (crossgrasp.envs.poses).
         joint_noise: training joint angles start at the rest pose + U[-noise, noise] (rad), clipped into the limits.
-        max_translation, max_rotation, max_joint: per-step action bounds (m, rad, rad).
+        max_translation, max_rotation, max_joint: per-step action bounds (m, rad, rad); `crossgrasp.layout`'s by
+            default.
         object_points: the object's share of the scene cloud; table_spacing, table_extent: the table grid (m).
         contact_points: hand surface points used for near-contact counting.
         near_distance: a hand point this close to the object (m) is a near-contact; inside_distance: this deep, inside.
@@ -71,9 +73,9 @@ class EnvConfig:
     radius_jitter: float = 0.05
     elevation_range_deg: tuple[float, float] = (20.0, 80.0)
     joint_noise: float = 0.05
-    max_translation: float = 0.0025
-    max_rotation: float = 0.025
-    max_joint: float = 0.025
+    max_translation: float = ACTION_LAYOUT.max_translation
+    max_rotation: float = ACTION_LAYOUT.max_rotation
+    max_joint: float = ACTION_LAYOUT.max_joint
     object_points: int = 2048
     table_spacing: float = 0.008
     table_extent: float = 0.40
@@ -104,8 +106,9 @@ class GraspEnv(EnvBase):
             (table / object / hand) and the camera's intrinsics and pose (keys in `crossgrasp.keys`), for the partial
             observation transform `crossgrasp.transforms.DepthSceneTransform`. Rendering costs ~10-13 ms per step.
 
-    Action (joint space, bounded per step): [base dp (3, world, m), base dr (3, rotation vector, world, rad),
-    joint changes (C, rad), stop (1, in [-1, 1])]. Out-of-bound actions are clipped; NaN or infinite ones raise.
+    Action (joint space, bounded per step; `crossgrasp.layout.ActionLayout`'s env side): [base dp (3, world, m), base
+    dr (3, rotation vector, world, rad), joint changes (C, rad), stop (1, in [-1, 1])]. Out-of-bound actions are
+    clipped; NaN or infinite ones raise.
     """
 
     _has_frame_skip = True  # physics substeps are ours (SimConfig.substeps), not TorchRL's frame skip
@@ -183,9 +186,9 @@ class GraspEnv(EnvBase):
             self.observation_spec[keys.SEGMENTATION] = Bounded(low=0, high=3, shape=(H, W), dtype=torch.int8)
             self.observation_spec[keys.CAMERA_INTRINSICS] = Unbounded(shape=(3, 3), dtype=f32)
             self.observation_spec[keys.CAMERA_POSE] = Unbounded(shape=(4, 4), dtype=f32)
-        cfg = self.cfg
-        high = torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0], dtype=f32)
-        self.action_spec = Bounded(low=-high, high=high, shape=(C + 7,), dtype=f32)
+        self.layout = ActionLayout.from_config(self.cfg)
+        high = self.layout.env_high(C, dtype=f32)
+        self.action_spec = Bounded(low=-high, high=high, shape=(self.layout.env_dim(C),), dtype=f32)
         self.reward_spec = Unbounded(shape=(1,), dtype=f32)
         self.full_done_spec = done_spec()
 
@@ -293,7 +296,8 @@ class GraspEnv(EnvBase):
         high = self.action_spec.space.high.double().numpy()
         action = np.clip(action, -high, high)
         C, cfg = self.spec.dof, self.cfg
-        self.world.apply_delta(action[:3], action[3:6], action[6 : 6 + C])
+        dp, dr, dq, stop = self.layout.split_env(action, C)
+        self.world.apply_delta(dp, dr, dq)
         self.world.step()
         self._step_count += 1
         terms = np.zeros(self.spec.num_components + 1)
@@ -307,7 +311,7 @@ class GraspEnv(EnvBase):
             reach = np.where(inner > cfg.min_contacts, cfg.reach_weight * np.minimum(cfg.reach_cap, inner), 0.0)
             terms[1:] = np.where(coll, cfg.collision_penalty, reach)
             may_stop = int((near > cfg.min_contacts).sum()) >= cfg.stop_components
-            if may_stop and self.rng.random() < float(action[-1]):
+            if may_stop and self.rng.random() < float(stop[0]):
                 stopped = True
                 touched = self.world.close_hand(self._closing)
                 q1 = self._grasp_q1()

@@ -25,6 +25,7 @@ from crossgrasp.envs.specs import done_spec
 from crossgrasp.envs.static_scene import table_grid
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, rotvec_to_quat
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
+from crossgrasp.layout import ACTION_LAYOUT
 
 __all__ = ["ToyGraspEnv"]
 
@@ -89,8 +90,8 @@ class ToyGraspEnv(EnvBase):
                 keys.SCENE_IS_OBJECT: Binary(n=ns, shape=(ns,), dtype=torch.bool),
             }
         )
-        high = torch.tensor([0.0025] * 3 + [0.025] * 3 + [0.025] * C + [1.0], dtype=f32)
-        self.action_spec = Bounded(low=-high, high=high, shape=(C + 7,), dtype=f32)
+        high = ACTION_LAYOUT.env_high(C, dtype=f32)  # GraspEnv's default bounds
+        self.action_spec = Bounded(low=-high, high=high, shape=(ACTION_LAYOUT.env_dim(C),), dtype=f32)
         self.reward_spec = Unbounded(shape=(1,), dtype=f32)
         self.full_done_spec = done_spec()
         self._set_seed(seed)
@@ -122,11 +123,11 @@ class ToyGraspEnv(EnvBase):
         if not np.all(np.isfinite(a)):
             raise ValueError("ToyGraspEnv: the action has non-finite entries")
         a = np.clip(a, -self.action_spec.space.high.double().numpy(), self.action_spec.space.high.double().numpy())
-        C = self.spec.dof
-        self._pos = self._pos + a[:3]
-        R = quat_to_matrix(rotvec_to_quat(a[3:6])) @ quat_to_matrix(self._quat)
+        dp, dr, dq, _ = ACTION_LAYOUT.split_env(a, self.spec.dof)
+        self._pos = self._pos + dp
+        R = quat_to_matrix(rotvec_to_quat(dr)) @ quat_to_matrix(self._quat)
         self._quat = matrix_to_quat(R)
-        self._q = np.clip(self._q + a[6 : 6 + C], self._lower, self._upper)
+        self._q = np.clip(self._q + dq, self._lower, self._upper)
         self._t += 1
         trunc = torch.tensor([self._t >= self.max_steps])
         out = {**self._obs(), "reward": torch.zeros(1), "done": trunc, "terminated": torch.tensor([False])}

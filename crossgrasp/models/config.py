@@ -2,13 +2,15 @@
 
 Example:
     >>> cfg = ModelConfig(d_model=32, point_widths=[16, 32], ff_dim=64)
-    >>> cfg.point_widths
-    (16, 32)
+    >>> cfg.point_widths, cfg.layout.policy_dim(5)
+    ((16, 32), 37)
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 
 __all__ = ["VARIANTS", "ModelConfig"]
 
@@ -47,6 +49,7 @@ class ModelConfig:
         max_translation: the bound on each dp coordinate (m).
         max_rotation: the bound on each dr coordinate (rad).
         max_joint: the bound on each joint change of the "single" variant (rad) (GraspEnv's).
+        The four bounds default to `crossgrasp.layout.ACTION_LAYOUT`'s; `layout` is the `ActionLayout` they make.
     """
 
     variant: str = "transformer"
@@ -66,10 +69,10 @@ class ModelConfig:
     rotation_scale: float = 1.0
     init_scale: float = 1.0
     min_scale: float = 1e-4
-    max_keypoint: float = 0.005
-    max_translation: float = 0.0025
-    max_rotation: float = 0.025
-    max_joint: float = 0.025
+    max_keypoint: float = ACTION_LAYOUT.max_keypoint
+    max_translation: float = ACTION_LAYOUT.max_translation
+    max_rotation: float = ACTION_LAYOUT.max_rotation
+    max_joint: float = ACTION_LAYOUT.max_joint
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -93,3 +96,8 @@ class ModelConfig:
             object.__setattr__(self, "global_widths", tuple(self.global_widths))
         object.__setattr__(self, "concat_hidden", tuple(self.concat_hidden))
         object.__setattr__(self, "single_hidden", tuple(self.single_hidden))
+
+    @property
+    def layout(self) -> ActionLayout:
+        """The `ActionLayout` with this config's bounds (the actor's and critic's action order and bounds)."""
+        return ActionLayout.from_config(self)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from crossgrasp.layout import ActionLayout
 from crossgrasp.models.config import ModelConfig
 from crossgrasp.models.pointnet import infer_num_fingers
 from crossgrasp.models.policy import TokenEmbedder, TransformerEncoder, _default_config, flatten_batch, mlp
@@ -34,10 +35,10 @@ def check_action(action: torch.Tensor, expected: int, what: str) -> None:
 
 def normalise_action(action: torch.Tensor, num_fingers: int, config: ModelConfig) -> torch.Tensor:
     """(B, 6K + 7) policy actions divided by their bounds (all entries then lie in [-1, 1])."""
-    K, c = num_fingers, config
+    s, c = ActionLayout.policy_slices(num_fingers), config
     return torch.cat(
-        [action[:, : 6 * K] / c.max_keypoint, action[:, 6 * K : 6 * K + 3] / c.max_translation,
-         action[:, 6 * K + 3 : 6 * K + 6] / c.max_rotation, action[:, 6 * K + 6 :]],
+        [action[:, s.keypoints] / c.max_keypoint, action[:, s.dp] / c.max_translation,
+         action[:, s.dr] / c.max_rotation, action[:, s.stop]],
         dim=-1,
     )  # fmt: skip
 

@@ -1,5 +1,6 @@
 """The TorchRL factories: `make_actor` (a `ProbabilisticActor` with a `TanhNormal`) and `make_critic` (a
-`ValueOperator`), for every policy variant of a `crossgrasp.models.config.ModelConfig`, and the action bounds they use.
+`ValueOperator`), for every policy variant of a `crossgrasp.models.config.ModelConfig`, and the action bounds they use
+(`crossgrasp.layout.ActionLayout` with the config's bounds).
 
 The networks of the "transformer" and "concat" variants have no parameter whose shape depends on the number of
 fingers K: the same weights drive a 4-finger Allegro and a 5-finger Shadow hand; only the action bounds of the
@@ -57,14 +58,14 @@ def _spec(hand: str | HandSpec) -> HandSpec:
 
 def policy_bounds(hand: str | HandSpec, config: ModelConfig | None = None) -> torch.Tensor:
     """(6K + 7,) the gripper-agnostic action's upper bounds (as `AdapterTransform(hand).high`; the lower = -high)."""
-    cfg, K = config or ModelConfig(), _spec(hand).num_fingers
-    return torch.tensor([cfg.max_keypoint] * 6 * K + [cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [1.0])
+    cfg = config or ModelConfig()
+    return cfg.layout.policy_high(_spec(hand).num_fingers)
 
 
 def joint_bounds(hand: str | HandSpec, config: ModelConfig | None = None) -> torch.Tensor:
     """(C + 7,) the joint-space action's upper bounds [dp, dr, dq, stop] (as GraspEnv's action spec)."""
-    cfg, C = config or ModelConfig(), _spec(hand).dof
-    return torch.tensor([cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * C + [1.0])
+    cfg = config or ModelConfig()
+    return cfg.layout.env_high(_spec(hand).dof)
 
 
 def action_bounds(spec: HandSpec, cfg: ModelConfig) -> torch.Tensor:

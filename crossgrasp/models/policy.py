@@ -15,8 +15,8 @@ fingers); all tokens -> two max-pooling branches -> (dp, dr) and the stop value.
 of K, so one set of weights runs 4- and 5-finger hands.
 
 The outputs are the pre-tanh (loc, scale) of a `TanhNormal` over [finger 1 middle xyz, finger 1 tip xyz, ...,
-finger K tip xyz, dp, dr, stop] (6K + 7): the bounds (`crossgrasp.models.factory.policy_bounds`) live in the
-distribution, not in the network.
+finger K tip xyz, dp, dr, stop] (6K + 7, `crossgrasp.layout.ActionLayout`): the bounds
+(`crossgrasp.models.factory.policy_bounds`) live in the distribution, not in the network.
 
 Example:
     >>> import torch

@@ -162,8 +162,7 @@ class SingleCritic(nn.Module):
         cfg = self.config = _default_config(config)
         self.outputs = outputs
         self.encoder = _SingleEncoder(dof, cfg)
-        high = [cfg.max_translation] * 3 + [cfg.max_rotation] * 3 + [cfg.max_joint] * dof + [1.0]
-        self.register_buffer("inv_high", 1.0 / torch.tensor(high), persistent=False)
+        self.register_buffer("inv_high", 1.0 / cfg.layout.env_high(dof), persistent=False)
         self.net = mlp(self.encoder.out_dim + dof + 7, cfg.single_hidden, outputs)
 
     def forward(self, qpos: torch.Tensor, s_key: torch.Tensor, ibs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

@@ -30,6 +30,7 @@ from crossgrasp.adaptation.train import AdapterUpdate, TrainSettings, new_adapte
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
 from crossgrasp.io import CheckpointError
+from crossgrasp.layout import ActionLayout
 from crossgrasp.training.config import AdapterSettings
 
 __all__ = ["CoTrainedAdapter", "SharedAdapter", "policy_requests"]
@@ -67,7 +68,7 @@ def policy_requests(data: TensorDictBase, num_fingers: int) -> Requests:
     qpos = data.get(keys.QPOS).float()
     B, K = qpos.shape[0], num_fingers
     kp = data.get(keys.S_KEY)[:, 3:].float().reshape(B, 2 * K + 1, 3)
-    disp = data.get("action")[:, : 6 * K].float().reshape(B, K, 2, 3)
+    disp = data.get("action")[:, ActionLayout.policy_slices(K).keypoints].float().reshape(B, K, 2, 3)
     return Requests(qpos, kp, disp, torch.zeros(B, dtype=torch.bool), torch.zeros_like(qpos))
 
 

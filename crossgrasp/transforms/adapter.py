@@ -3,7 +3,8 @@
 Policy action (6K + 7,), per step: the displacements of each finger's two key points in the hand frame
 [finger 1 middle xyz, finger 1 tip xyz, ..., finger K tip xyz] (6K, m), the base translation dp (3, world, m), the base
 rotation change dr (3, rotation vector, world, rad) and the stop value (1, in [-1, 1]).
-Env action (C + 7,): [dp, dr, dq (C), stop], as `GraspEnv` takes it.
+Env action (C + 7,): [dp, dr, dq (C), stop], as `GraspEnv` takes it. Both layouts and their default bounds are
+`crossgrasp.layout.ActionLayout`'s.
 
 Any adapter module with the interface `adapter(qpos (B, C), key_points (B, 2K+1, 3), displacement (B, K, 2, 3)) ->
 dq (B, C)` plugs in: the damped least-squares `JacobianAdapter` is the default, the learned MLP adapter of
@@ -30,6 +31,7 @@ from torchrl.envs import Transform
 from crossgrasp import keys
 from crossgrasp.hands import HandKinematics, HandSpec
 from crossgrasp.hands.jacobian import JacobianAdapter
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 from crossgrasp.transforms._common import batch_of, flat, require, resolve_kinematics, unflat
 
 __all__ = ["AdapterTransform"]
@@ -44,6 +46,7 @@ class AdapterTransform(Transform):
         max_keypoint: the policy's per-step bound on each key point displacement coordinate (m).
         max_translation, max_rotation: the policy's bounds on dp (m) and dr (rad); the env clips again.
         max_joint: joint changes are clipped to this (rad), the env's per-step bound.
+        (The four bounds default to `crossgrasp.layout.ACTION_LAYOUT`'s.)
         action_key: the policy's action; env_action_key: the env's (the same key by default: the env then sees the joint
             action while the data the collector returns, and the replay buffer stores, keep the policy's action).
         qpos_key: the current joint angles, read from the data the policy acted on.
@@ -54,10 +57,10 @@ class AdapterTransform(Transform):
         hand: str | HandSpec | HandKinematics,
         adapter: nn.Module | None = None,
         *,
-        max_keypoint: float = 0.005,
-        max_translation: float = 0.0025,
-        max_rotation: float = 0.025,
-        max_joint: float = 0.025,
+        max_keypoint: float = ACTION_LAYOUT.max_keypoint,
+        max_translation: float = ACTION_LAYOUT.max_translation,
+        max_rotation: float = ACTION_LAYOUT.max_rotation,
+        max_joint: float = ACTION_LAYOUT.max_joint,
         action_key: str = "action",
         env_action_key: str = "action",
         qpos_key: str = keys.QPOS,
@@ -70,9 +73,10 @@ class AdapterTransform(Transform):
         self.kin = resolve_kinematics(hand, 2000, torch.float32)
         self.adapter = adapter if adapter is not None else JacobianAdapter(self.kin)
         self.qpos_key, self.max_joint = qpos_key, max_joint
-        K = self.kin.spec.num_fingers
-        high = torch.tensor([max_keypoint] * 6 * K + [max_translation] * 3 + [max_rotation] * 3 + [1.0])
-        self.register_buffer("high", high)
+        self.layout = ActionLayout(
+            max_keypoint=max_keypoint, max_translation=max_translation, max_rotation=max_rotation, max_joint=max_joint
+        )
+        self.register_buffer("high", self.layout.policy_high(self.kin.spec.num_fingers))
 
     @property
     def action_dim(self) -> int:
@@ -98,13 +102,14 @@ class AdapterTransform(Transform):
             raise ValueError(f"the policy action has non-finite entries at indices {bad}; expected finite values")
         a = torch.maximum(torch.minimum(action.to(self.high.dtype), self.high), -self.high)
         q = qpos.to(self.kin.lower.dtype)
+        disp, dp, dr, stop = self.layout.split_policy(a, K)
         # inference mode (cheaper per call than no_grad: ~0.02 ms of the learned adapter's ~0.2) unless the adapter
         # optimises with autograd inside (OptimisationIK); its result is used outside as a plain, grad-free tensor
         with torch.no_grad() if getattr(self.adapter, "needs_autograd", False) else torch.inference_mode():
             kp = self.kin.key_points(q)
-            dq = self.adapter(q, kp, a[:, : 6 * K].reshape(-1, K, 2, 3))
+            dq = self.adapter(q, kp, disp)
         dq = dq.to(a.dtype).clamp(-self.max_joint, self.max_joint)
-        return torch.cat([a[:, 6 * K : 6 * K + 6], dq, a[:, -1:]], dim=-1)
+        return self.layout.join_env(dp, dr, dq, stop)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         who = type(self).__name__
@@ -118,7 +123,7 @@ class AdapterTransform(Transform):
     def transform_input_spec(self, input_spec: Composite) -> Composite:
         env_key, policy_key = self.in_keys_inv[0], self.out_keys_inv[0]
         env_spec = input_spec["full_action_spec", env_key]
-        expected = self.spec.dof + 7
+        expected = self.layout.env_dim(self.spec.dof)
         if env_spec.shape[-1] != expected:
             raise ValueError(
                 f"AdapterTransform({self.spec.name!r}) needs an env action of size C+7 = {expected} under "
