@@ -13,7 +13,6 @@ policy's spread on 256 demo states (mean pre-tanh `scale` per action group) and 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,6 +37,7 @@ def main() -> None:
     from crossgrasp import keys
     from crossgrasp.adaptation.checkpoint import load_adapter
     from crossgrasp.hands import load_hand
+    from crossgrasp.layout import ActionLayout
     from crossgrasp.training import load_train_config
     from crossgrasp.training.builders import make_objects
     from crossgrasp.training.env import make_train_env
@@ -86,18 +86,17 @@ def main() -> None:
         actor = load_policy(args.policy, spec, example=batch[:1].clone())
         with torch.no_grad():
             out = actor(batch.exclude("action").clone())
-        K = spec.num_fingers
-        sc = out["scale"]
+        s, sc = ActionLayout.policy_slices(spec.num_fingers), out["scale"]
         result["spread"] = {
-            "key_points": float(sc[:, : 6 * K].mean()), "translation": float(sc[:, 6 * K : 6 * K + 3].mean()),
-            "rotation": float(sc[:, 6 * K + 3 : 6 * K + 6].mean()), "stop": float(sc[:, -1].mean()),
+            "key_points": float(sc[:, s.keypoints].mean()), "translation": float(sc[:, s.dp].mean()),
+            "rotation": float(sc[:, s.dr].mean()), "stop": float(sc[:, s.stop].mean()),
             "log_prob": float(out["action_log_prob"].mean()),
         }  # fmt: skip
         print("spread", result["spread"])
     if args.out:
-        from crossgrasp.objects.cache import atomic_write_bytes
+        from crossgrasp.io import atomic_write_json
 
-        atomic_write_bytes(args.out, json.dumps(result, indent=1).encode())
+        atomic_write_json(args.out, result)
 
 
 if __name__ == "__main__":

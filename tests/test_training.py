@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, load_adapter
+from crossgrasp.adaptation.checkpoint import load_adapter
+from crossgrasp.io import CheckpointError
 from crossgrasp.training import build_run, load_train_config, train
 from crossgrasp.training.loop import sac_update
 from crossgrasp.training.policy import load_policy, read_policy

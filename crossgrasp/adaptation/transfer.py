@@ -21,7 +21,6 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +32,7 @@ from crossgrasp.adaptation.train import adapter_meta, train_adapter
 from crossgrasp.eval.adapter import evaluate_adapter
 from crossgrasp.hands.kinematics import HandKinematics
 from crossgrasp.hands.spec import HandSpec
-from crossgrasp.objects.cache import atomic_write_bytes
+from crossgrasp.io import atomic_write_json
 from crossgrasp.provenance import code_version
 
 __all__ = ["REPORT_META", "run_transfer"]
@@ -86,5 +85,5 @@ def run_transfer(
     save_adapter(out / "adapter.pt", adapter, meta)
     report = evaluate_adapter(kin, adapter, samples=recipe.eval.samples, seed=recipe.eval.seed)
     report.update({k: meta[k] for k in REPORT_META})
-    atomic_write_bytes(out / "report.json", json.dumps(report, indent=2).encode())
+    atomic_write_json(out / "report.json", report, indent=2)
     return report

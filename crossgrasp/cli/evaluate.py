@@ -34,12 +34,11 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
 
     import torch
 
-    from crossgrasp.eval.episodes import evaluate_policy_file, json_safe
-    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.eval.episodes import evaluate_policy_file
+    from crossgrasp.io import atomic_write_json
 
     torch.set_num_threads(args.threads)
     result = evaluate_policy_file(
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         gif=str(args.gif) if args.gif else None,
     )  # fmt: skip
     if args.out is not None:
-        atomic_write_bytes(args.out, json.dumps(json_safe(result), indent=1).encode())
+        atomic_write_json(args.out, result)
     print(
         f"{result['hand']} on {result['objects']} ({result['episodes']} episodes): success "
         f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes {result['mean_q1']:.3f}"

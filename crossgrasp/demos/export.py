@@ -15,7 +15,6 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +91,7 @@ def save_demo_buffer(
     """
     import torch
 
-    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.io import atomic_write_json
     from crossgrasp.training.replay import DemoSeededReplay, transition_bytes
 
     out = Path(out)
@@ -104,7 +103,7 @@ def save_demo_buffer(
     rb.extend_demos(data)
     rb.save(out / "buffer")
     stats["transition_bytes"] = transition_bytes(data)
-    atomic_write_bytes(out / "expert.json", json.dumps(stats, indent=2).encode())
+    atomic_write_json(out / "expert.json", stats, indent=2)
     return stats
 
 

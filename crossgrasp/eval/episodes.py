@@ -19,12 +19,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 
 from crossgrasp import keys
+from crossgrasp.io import json_safe
 from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = [
@@ -62,17 +62,6 @@ def test_episodes(num_objects: int, poses: Sequence[int] | None = None) -> list[
 
 
 test_episodes.__test__ = False  # a library function whose name pytest would otherwise collect where it is imported
-
-
-def json_safe(x: Any) -> Any:
-    """`x` with every non-finite float replaced by None, through dicts, lists and tuples (strict JSON has no NaN)."""
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_safe(v) for v in x]
-    return x
 
 
 def summarize_episodes(records: list[dict]) -> dict:

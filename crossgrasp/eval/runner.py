@@ -32,7 +32,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
-from crossgrasp.eval.episodes import NUM_TEST_POSES, json_safe, summarize_episodes
+from crossgrasp.eval.episodes import NUM_TEST_POSES, summarize_episodes
 from crossgrasp.paths import checkout_root, in_checkout
 
 __all__ = [
@@ -223,7 +223,7 @@ def run_table1(
     """
     import torch
 
-    from crossgrasp.objects.cache import atomic_write_bytes
+    from crossgrasp.io import atomic_write_json
 
     root = checkout_root()
     policy = Path(root / DEFAULT_POLICY if policy is None else policy)
@@ -283,5 +283,5 @@ def run_table1(
                 if progress is not None:
                     progress(line)
                 if out is not None:  # after every chunk, atomically: a run stopped halfway keeps what it finished
-                    atomic_write_bytes(out, json.dumps(json_safe(content()), indent=1).encode())
+                    atomic_write_json(out, content())
     return content()

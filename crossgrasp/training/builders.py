@@ -77,7 +77,7 @@ def make_adapter(config: TrainConfig, spec: HandSpec, *, progress: bool = False)
 def make_agent(config: TrainConfig, spec: HandSpec, example):
     """The actor and the critic of `config.model`, their lazy shapes materialised on `example` (an observation);
     the actor starts from `sac.init_policy` when given (checked against the model)."""
-    from crossgrasp.adaptation.checkpoint import CheckpointError
+    from crossgrasp.io import CheckpointError
     from crossgrasp.models import make_actor, make_critic
     from crossgrasp.training.policy import load_weights, model_config, read_policy
 

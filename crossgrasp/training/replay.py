@@ -29,8 +29,6 @@ Example:
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -239,27 +237,15 @@ class DemoSeededReplay:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write both buffers under `path` (a folder), replacing an older copy in one rename."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp."))
-        try:
+        from crossgrasp.io import atomic_dir
+
+        with atomic_dir(path) as tmp:
             lines = []
             for name, rb in (("env", self.env), ("demo", self.demo)):
                 if len(rb):
                     rb.dumps(tmp / name)
                 lines.append(f"{name} {len(rb)} {rb.storage.max_size} {_checksum(rb)}")
             (tmp / "sizes.txt").write_text("\n".join(lines) + "\n")
-            old = None
-            if path.exists():
-                old = path.with_name(f".{path.name}.old")
-                shutil.rmtree(old, ignore_errors=True)
-                os.replace(path, old)
-            os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
 
     def load(self, path: str | os.PathLike, parts: tuple[str, ...] = ("env", "demo")) -> None:
         """Read buffers written by `save` (into buffers of any capacity that holds them); `parts` picks which
@@ -272,7 +258,9 @@ class DemoSeededReplay:
         path = Path(path)
         sizes_file = path / "sizes.txt"
         if not sizes_file.exists():
-            old = path.with_name(f".{path.name}.old")
+            from crossgrasp.io import old_dir
+
+            old = old_dir(path)
             hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
             raise FileNotFoundError(f"{path} is not a saved DemoSeededReplay: {sizes_file} is missing{hint}")
         sizes = {}

@@ -14,15 +14,14 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from crossgrasp.adaptation.checkpoint import CheckpointError, atomic_torch_save, load_payload, save_adapter
-from crossgrasp.objects.cache import atomic_write_bytes
+from crossgrasp.adaptation.checkpoint import save_adapter
+from crossgrasp.io import CheckpointError, atomic_torch_save, atomic_write_json, load_payload
 from crossgrasp.provenance import code_version
 
 __all__ = ["FORMAT", "TrainState"]
@@ -52,9 +51,7 @@ class TrainState:
 
     def write_json(self, name: str, data) -> None:
         """`out/name` as strict JSON (NaN as null), atomically."""
-        from crossgrasp.eval.episodes import json_safe
-
-        atomic_write_bytes(self.out / name, json.dumps(json_safe(data), indent=1).encode())
+        atomic_write_json(self.out / name, data)
 
     # -- writing -------------------------------------------------------------------------------------------------------
     def payload(self, run) -> dict:
