@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml | system-deps
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (crossgrasp needs Python 3.11)"; exit 1; }
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	# torch first, pinned: an unpinned resolve pulls a multi-GB CUDA build (../shared/STACK.md).
+	# torch first, pinned: an unpinned resolve pulls a multi-GB CUDA build (docs/STACK.md).
 	$(BIN)/python -m pip install -q $(TORCH)
 	$(BIN)/python -m pip install -q -e ".[test,notebook,ray]" $(TORCH)
 	@touch $(STAMP)

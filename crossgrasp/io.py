@@ -110,20 +110,27 @@ def _commit(tmp: str, path: Path) -> None:
     fsync_dir(path.parent)
 
 
-def _atomic_stream(path: str | os.PathLike, write: Callable[[IO[bytes]], object]) -> None:
-    """Write `path` atomically through `write(binary file object)` (see the module docstring)."""
-    path = Path(path)
-    fd, tmp = _temp_file(path)
+@contextlib.contextmanager
+def _temp_beside(path: Path, suffix: str = "") -> Iterator[str]:
+    """A temporary file name beside `path`: the block writes it whole; then it is fsynced and moved onto `path`
+    (`_commit`); when the block raises, it is removed and `path` is left as it was."""
+    fd, tmp = _temp_file(path, suffix=suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         _commit(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _atomic_stream(path: str | os.PathLike, write: Callable[[IO[bytes]], object]) -> None:
+    """Write `path` atomically through `write(binary file object)` (see the module docstring)."""
+    with _temp_beside(Path(path)) as tmp, open(tmp, "wb") as f:
+        write(f)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -184,17 +191,8 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[str], object]) -
         `path`, as a `Path`.
     """
     path = Path(path)
-    fd, tmp = _temp_file(path, suffix=path.suffix)
-    os.close(fd)
-    try:
+    with _temp_beside(path, suffix=path.suffix) as tmp:
         write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        _commit(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
     return path
 
 

@@ -1,6 +1,6 @@
 """`ActionLayout`: the order and the per-step bounds of crossgrasp's two action vectors, defined once.
 
-Two actions describe one step (the paper, ../shared/PAPER_FACTS.md; `crossgrasp.transforms.AdapterTransform` turns the
+Two actions describe one step (the paper, docs/PAPER_FACTS.md; `crossgrasp.transforms.AdapterTransform` turns the
 first into the second):
 
 - the policy's gripper-agnostic action, (6K + 7,) for a hand of K fingers:

@@ -1,7 +1,7 @@
 """Interpolated reach-and-grasp demonstrations from static grasps, recorded with the policy-side action.
 
 A demonstration of one grasp (hand frame pose in the object's frame, joints q_g) interpolates initial pose ->
-pre-grasp -> grasp (the paper, ../shared/PAPER_FACTS.md section 7):
+pre-grasp -> grasp (the paper, docs/PAPER_FACTS.md section 7):
 
 1. start (`DemoConfig.start = "initial"`, the default): a start drawn from the env's own training distribution (palm
    centre on the hemisphere around the object at the env's radius, palm facing the centre, thumb up, rest joints plus

@@ -5,7 +5,7 @@ decide to stop, and pass the lift test. The env speaks joint space and emits raw
 observation and action come from transforms (`crossgrasp.transforms`).
 
 Differences from the predecessor (SIGGRAPH 2022 code), and why:
-- Units are metres (the predecessor worked in decimetres); every number of ../shared/PAPER_FACTS.md is converted.
+- Units are metres (the predecessor worked in decimetres); every number of docs/PAPER_FACTS.md is converted.
 - Near-contact and collision counts are taken on the hand's surface points (the posed sample of `HandKinematics`),
   measured against the exact object mesh, instead of on IBS points: the env must not depend on the IBS transform, and a
   hand point within 5 mm of the object marks the same contact region as an IBS point within 5 mm. "Inside" is a signed
@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Episode, observation and reward settings (../shared/PAPER_FACTS.md sections 5 and 7, in metres).
+    """Episode, observation and reward settings (docs/PAPER_FACTS.md sections 5 and 7, in metres).
 
     Attributes:
         max_steps: truncation.

@@ -47,7 +47,7 @@ def initial_pose(
 
 
 def test_poses(centre: np.ndarray, radius: float, palm_centre: np.ndarray) -> list[np.ndarray]:
-    """The fixed, reproducible 24 test poses per object: 3 elevations x 8 azimuths (../shared/PAPER_FACTS.md s.7)."""
+    """The fixed, reproducible 24 test poses per object: 3 elevations x 8 azimuths (docs/PAPER_FACTS.md s.7)."""
     return [
         initial_pose(centre, radius, np.deg2rad(e), 2 * np.pi * a / TEST_AZIMUTHS, palm_centre)
         for e in TEST_ELEVATIONS_DEG

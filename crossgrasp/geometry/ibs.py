@@ -4,7 +4,7 @@ The IBS is the set of points equally far from the hand and from the scene (objec
 a sphere of radius 0.18 m around the palm centre: the sphere's bounding box is cut into cells (v = 20 half-cells each
 side of the centre, 41^3 cell centres, 9 mm apart), a cell centre x belongs to the IBS when |d_hand(x) - d_scene(x)| is
 below a threshold, cells far from the bisector are never evaluated, the kept points are moved onto the exact bisector
-of their two nearest sites, and the set is resampled to n = 4096 points (../shared/PAPER_FACTS.md section 2).
+of their two nearest sites, and the set is resampled to n = 4096 points (docs/PAPER_FACTS.md section 2).
 
 How "far cells are never evaluated" is done here (our design; the predecessor grew a region from a seed)
     f(x) = d_hand(x) - d_scene(x) is 2-Lipschitz, because the distance to any point set is 1-Lipschitz. A coarse grid

@@ -18,13 +18,6 @@ Why decisions instead of distances
 
 The trees and their queries are `crossgrasp.geometry.bvh`'s (re-exported here).
 
-Example:
-    >>> import numpy as np
-    >>> pts = np.random.default_rng(0).normal(size=(1000, 3))
-    >>> tree = build_tree(pts)
-    >>> d, i = nearest(tree, np.zeros((1, 3)), np.zeros(1, dtype=np.int64))
-    >>> bool(np.isclose(d[0], np.linalg.norm(pts, axis=1).min())), int(tree[1][i[0]]) == int(np.argmin(np.linalg.norm(pts, axis=1)))
-    (True, True)
 """
 
 from __future__ import annotations

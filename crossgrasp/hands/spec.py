@@ -109,7 +109,7 @@ class PDGains:
 
 @dataclasses.dataclass(frozen=True)
 class PhysicsSpec:
-    """Physical parameters, standardised across hands (../shared/PAPER_FACTS.md section 6).
+    """Physical parameters, standardised across hands (docs/PAPER_FACTS.md section 6).
 
     Link masses are rescaled so that the hand weighs `total_mass` (the URDF's mass distribution is kept).
     """

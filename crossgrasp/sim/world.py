@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
-    """Physics and lift-test settings (../shared/PAPER_FACTS.md section 6; differences from the predecessor noted).
+    """Physics and lift-test settings (docs/PAPER_FACTS.md section 6; differences from the predecessor noted).
 
     Attributes:
         time_step: physics step (s). The predecessor closed the hand at 120 Hz; we use 240 Hz throughout.

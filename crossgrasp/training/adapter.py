@@ -1,6 +1,6 @@
 """The learned adapter trained beside SAC: its own requests, optimiser and schedule; no gradient from the policy.
 
-Joint training (../shared/PAPER_FACTS.md section 1) runs the adapter's self-supervised updates
+Joint training (docs/PAPER_FACTS.md section 1) runs the adapter's self-supervised updates
 (`crossgrasp.adaptation.train.AdapterUpdate`: the cycle loss through differentiable FK, plus L_self on contact
 requests) interleaved with SAC's. Its batches mix the synthetic requests of `crossgrasp.adaptation.train` with the
 policy's own actions replayed from the env buffer (`AdapterSettings.replay_fraction`): the key point displacements the

@@ -65,7 +65,7 @@ class ObservationSettings:
 
 @dataclasses.dataclass(frozen=True)
 class SACSettings:
-    """SAC (../shared/PAPER_FACTS.md section 8, the predecessor's values by default)."""
+    """SAC (docs/PAPER_FACTS.md section 8, the predecessor's values by default)."""
 
     gamma: float = setting(0.99, ge=0, le=1)
     tau: float = setting(0.005, gt=0, le=1)
@@ -164,7 +164,7 @@ class CollectorSettings:
 
 @dataclasses.dataclass(frozen=True)
 class AdapterSettings:
-    """The action adapter, and its training beside SAC (../shared/PAPER_FACTS.md section 1: simultaneously, its own
+    """The action adapter, and its training beside SAC (docs/PAPER_FACTS.md section 1: simultaneously, its own
     optimiser, no gradient exchange with the policy).
 
     Attributes:

@@ -1,6 +1,6 @@
 """TorchRL's `SACLoss` with the reaching reward kept out of the TD target, as the predecessor's code does.
 
-The predecessor's critic has a head per reward term and does not bootstrap the reaching heads (../shared/PAPER_FACTS.md
+The predecessor's critic has a head per reward term and does not bootstrap the reaching heads (docs/PAPER_FACTS.md
 section 5): the reaching reward shapes each step but is never summed over the future. Bootstrapped, it dominates the
 return: a hand that keeps touching the object pays up to +0.25 x 40 per component per step, so hovering in contact
 without stopping is worth up to 60 / (1 - gamma) = 6,000, against the one-off 1000 Q1 + 150 (~400) of a stop and a lift,
