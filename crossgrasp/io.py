@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "DIR_MODE",
     "FILE_MODE",
     "TMP_PREFIX",
     "CheckpointError",
