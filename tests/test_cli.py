@@ -148,7 +148,7 @@ def test_every_verb_module_is_in_the_parser():
 
     verbs = next(a for a in build_parser()._actions if a.dest == "verb").choices
     assert sorted(verbs) == sorted(
-        ["hands", "env", "ibs", "transfer", "synth", "demos", "train", "plot-run", "evaluate", "demo"]
+        ["hands", "env", "ibs", "transfer", "synth", "demos", "train", "plot-run", "evaluate", "table1", "demo"]
     )
     for module in VERBS:
         assert callable(module.add_parser) and callable(module.run)
@@ -354,7 +354,7 @@ def test_transfer_options_and_overrides_reach_the_recipe(monkeypatch, tmp_path, 
 def test_evaluate_writes_the_result(monkeypatch, tmp_path, capsys):
     import json
 
-    import crossgrasp.training.evaluate as evaluate
+    import crossgrasp.eval.episodes as evaluate
 
     seen = {}
 

@@ -82,7 +82,7 @@ def test_seeded_episodes_give_the_same_records_alone_as_after_others():
     from crossgrasp.training.policy import load_policy, read_policy
 
     spec = load_hand("allegro")
-    obs = ObservationSettings(**read_policy(POLICY)["observation"])
+    obs = ObservationSettings.from_dict(read_policy(POLICY)["observation"])
 
     def targets(indices, episode_seed):
         env = make_grasp_env(spec, obs, load_object_set("smoke"), 3, adapter=load_adapter(ADAPTERS / "allegro.pt", spec),

@@ -233,6 +233,9 @@ def _signal_self(learner_pid, through_factory, queue):
 
     from crossgrasp.training import env as env_module
 
+    # a fresh env process starts with the default SIGTERM action (a forked test worker may have inherited another
+    # library's handler, e.g. ray's, imported by tests collected in the same worker)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if through_factory:
         queue.put(env_module.make_worker_env(learner_pid, None, None, 0))
     os.kill(os.getpid(), signal.SIGTERM)
