@@ -1,7 +1,7 @@
 """Generalized Q1 timings: contacts x wrench directions, vectorised numpy against a plain-python loop.
 
 Each figure is the median of several timed repeats after a warm-up. The in-run baseline is the plain-python loop of
-the stated formula (`crossgrasp.geometry.q1._supports_loop`) on a subset of the directions, scaled to the whole
+the stated formula (`crossgrasp.geometry.q1_reference.supports_loop`) on a subset of the directions, scaled to the whole
 grid, so the speed-up is a ratio that survives a noisy machine; the same run checks that both agree on that subset.
 Inputs are random (92 contacts is the Shadow hand's candidate count in the predecessor's code); the kernel has no
 data-dependent branches, so the values do not change the timings.
@@ -20,7 +20,7 @@ import numpy as np
 from common import machine_info, report, timeit
 
 from crossgrasp.geometry import contact_supports, generalized_q1, wrench_directions
-from crossgrasp.geometry.q1 import _supports_loop
+from crossgrasp.geometry.q1_reference import supports_loop
 
 
 def random_contacts(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -40,14 +40,14 @@ def bench_contacts(n: int, repeats: int, loop_directions: int) -> dict:
 
     subset = grid[np.random.default_rng(1).choice(len(grid), loop_directions, replace=False)]
     kwargs = {"mu": 0.7, "torque_weight": 1e-2, "alpha": 60.0, "centre": points.mean(axis=0), "directions": subset}
-    loop_ms = timeit(lambda: _supports_loop(points, normals, d, **kwargs), max(3, repeats // 10), warmup=1)
+    loop_ms = timeit(lambda: supports_loop(points, normals, d, **kwargs), max(3, repeats // 10), warmup=1)
     out["loop_subset_directions"] = loop_directions
     out["loop_subset_ms"] = loop_ms
     out["loop_full_grid_ms_extrapolated"] = loop_ms * len(grid) / loop_directions
     out["speedup_vs_loop"] = out["loop_full_grid_ms_extrapolated"] / out["q1_res4_ms"]
     out["loop_max_abs_diff"] = float(
         np.abs(
-            _supports_loop(points, normals, d, **kwargs) - contact_supports(points, normals, d, directions=subset)
+            supports_loop(points, normals, d, **kwargs) - contact_supports(points, normals, d, directions=subset)
         ).max()
     )
     out["ns_per_direction_contact"] = out["q1_res4_ms"] * 1e6 / (len(grid) * n)

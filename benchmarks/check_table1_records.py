@@ -50,7 +50,11 @@ def main() -> int:
     for hand in args.hands:
         want = {(r["object"], r["pose"]): r for c in committed[hand].values() for r in c["records"]}
         got = [r for c in ran[hand].values() for r in c["records"]]
-        diff = [{"got": r, "committed": want.get((r["object"], r["pose"]))} for r in got if r != want.get((r["object"], r["pose"]))]
+        diff = [
+            {"got": r, "committed": want.get((r["object"], r["pose"]))}
+            for r in got
+            if r != want.get((r["object"], r["pose"]))
+        ]
         summary["hands"][hand] = {"episodes": len(got), "identical": len(got) - len(diff), "differences": diff}
         print(f"{hand}: {len(got) - len(diff)} of {len(got)} records identical to the committed ones")
         for d in diff:

@@ -19,7 +19,7 @@ from crossgrasp.geometry import (
     q1_per_direction,
     wrench_directions,
 )
-from crossgrasp.geometry.q1 import _supports_loop
+from crossgrasp.geometry.q1_reference import supports_loop
 
 ORIGIN = np.zeros(3)
 R_SPHERE = 0.04  # a 4 cm ball, about the size of the objects the hands grasp
@@ -117,7 +117,7 @@ def test_matches_plain_loop(mu, torque_weight, alpha, with_centre, with_distance
     grid = wrench_directions()
     subset = grid[rng.choice(len(grid), 300, replace=False)]
     kwargs = {"mu": mu, "torque_weight": torque_weight, "alpha": alpha, "centre": centre}
-    ref = _supports_loop(
+    ref = supports_loop(
         points,
         normals,
         np.zeros(n) if distances is None else distances,
@@ -144,7 +144,7 @@ def test_q1_equals_loop_min_max_on_the_full_grid():
     points, normals = sphere_contacts(rng, 5)
     normals += rng.normal(size=normals.shape) * 0.3
     d = rng.uniform(-0.01, 0.01, 5)
-    ref = _supports_loop(
+    ref = supports_loop(
         points,
         normals,
         d,

@@ -14,7 +14,6 @@ from __future__ import annotations
 import itertools
 import logging
 import math
-import warnings
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -22,6 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from crossgrasp.adaptation.inference import infer_folded
 from crossgrasp.hands.jacobian import check_adapter_inputs
 from crossgrasp.hands.spec import HandSpec
 from crossgrasp.layout import ACTION_LAYOUT
@@ -29,53 +29,6 @@ from crossgrasp.layout import ACTION_LAYOUT
 logger = logging.getLogger(__name__)
 
 __all__ = ["LearnedAdapter", "check_adapter_inputs"]
-
-
-def _infer_core(
-    x: torch.Tensor,
-    q: torch.Tensor,
-    in_index: torch.Tensor,
-    layers: list[tuple[torch.Tensor, torch.Tensor]],
-    bE: torch.Tensor,
-    WE: torch.Tensor,
-    limits: torch.Tensor,
-    n_d1: int,
-    m: float,
-    relu: bool,
-    clamp: bool,
-) -> torch.Tensor:
-    """The folded network (see `LearnedAdapter._inference_plan`) on the raw input x (B, D + 2) at joints q (B, C)."""
-    B, C = q.shape[0], q.shape[1]
-    h0 = x[:, in_index].transpose(0, 1)  # (G, B, n_in), raw
-    h = h0
-    for W, b in layers:
-        h = torch.baddbmm(b, h, W)
-        h = torch.relu(h) if relu else F.elu(h)
-    y = torch.baddbmm(bE, h, WE)  # (G, B, C * n_d1)
-    # bilinear: r = sum over groups and e of A[e] [d; 1][e]; mlp: the groups' (scattered) outputs summed
-    r = (y.view(y.shape[0], B, C, n_d1) * h0[:, :, :n_d1].unsqueeze(2)).sum((0, 3)) if n_d1 > 1 else y.sum(0)
-    lo_hi = (limits - q).clamp(-m, m)  # limits (2, 1, C)
-    if clamp:
-        return torch.clamp(r, lo_hi[0], lo_hi[1])
-    return torch.lerp(lo_hi[0], lo_hi[1], torch.sigmoid(r))
-
-
-_SCRIPTED: list = []
-
-
-def _infer_core_fast(*args):
-    """`_infer_core` compiled by TorchScript on first use (the ~15 small ops run with less interpreter overhead: ~10 %
-    at batch 1), or plain Python where TorchScript is unavailable (it is deprecated in torch 2.13, hence the fallback;
-    both give the same numbers)."""
-    if not _SCRIPTED:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                _SCRIPTED.append(torch.jit.script(_infer_core))
-        except Exception:  # pragma: no cover - TorchScript unavailable
-            logger.warning("TorchScript failed; LearnedAdapter inference runs in plain Python", exc_info=True)
-            _SCRIPTED.append(_infer_core)
-    return _SCRIPTED[0](*args)
 
 
 class LearnedAdapter(nn.Module):
@@ -374,7 +327,7 @@ class LearnedAdapter(nn.Module):
             check_adapter_inputs(qpos, key_points, displacement, C, self.num_fingers)  # names the culprit
         relu, clamp = self.activation == "relu", self.bound == "clamp"
         if self.activation in ("relu", "elu"):
-            dq = _infer_core_fast(x, q, in_index, layers, bE, WE, limits, n_d1, m, relu, clamp)
+            dq = infer_folded(x, q, in_index, layers, bE, WE, limits, n_d1, m, relu, clamp)
         else:
             h0 = x[:, in_index].transpose(0, 1)
             h = h0

@@ -23,7 +23,6 @@ Example:
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 
 import numpy as np
@@ -33,11 +32,12 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from crossgrasp import keys
+from crossgrasp.envs.config import EnvConfig
 from crossgrasp.envs.poses import sample_start_joints, sample_start_pose, test_poses
 from crossgrasp.envs.specs import done_spec
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, load_hand
-from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
+from crossgrasp.layout import ActionLayout
 from crossgrasp.objects import ObjectSet, load_object_set
 from crossgrasp.sim.camera import CameraConfig, render_depth
 from crossgrasp.sim.quality import closed_hand_q1
@@ -46,51 +46,6 @@ from crossgrasp.sim.world import GraspWorld, SimConfig
 __all__ = ["EnvConfig", "GraspEnv"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclasses.dataclass(frozen=True)
-class EnvConfig:
-    """Episode, observation and reward settings (docs/PAPER_FACTS.md sections 5 and 7, in metres).
-
-    Attributes:
-        max_steps: truncation.
-        radius, radius_jitter: the palm centre starts `radius` x U[1 - jitter, 1 + jitter] from the object centre.
-        elevation_range_deg: training elevations; test poses are fixed (crossgrasp.envs.poses).
-        joint_noise: training joint angles start at the rest pose + U[-noise, noise] (rad), clipped into the limits.
-        max_translation, max_rotation, max_joint: per-step action bounds (m, rad, rad); `crossgrasp.layout`'s by
-            default.
-        object_points: the object's share of the scene cloud; table_spacing, table_extent: the table grid (m).
-        contact_points: hand surface points used for near-contact counting.
-        near_distance: a hand point this close to the object (m) is a near-contact; inside_distance: this deep, inside.
-        min_contacts: a component is "in contact" with more than this many near-contacts, and "colliding" with more
-            than this many inside points.
-        stop_components: the stop rule needs at least this many components in contact.
-        step_penalty, reach_weight, reach_cap, collision_penalty, q1_weight, success_bonus, stop_penalty: rewards.
-    """
-
-    max_steps: int = 200
-    radius: float = 0.20
-    radius_jitter: float = 0.05
-    elevation_range_deg: tuple[float, float] = (20.0, 80.0)
-    joint_noise: float = 0.05
-    max_translation: float = ACTION_LAYOUT.max_translation
-    max_rotation: float = ACTION_LAYOUT.max_rotation
-    max_joint: float = ACTION_LAYOUT.max_joint
-    object_points: int = 2048
-    table_spacing: float = 0.008
-    table_extent: float = 0.40
-    contact_points: int = 4096
-    near_distance: float = 0.005
-    inside_distance: float = 0.001
-    min_contacts: int = 3
-    stop_components: int = 2
-    step_penalty: float = -3.0
-    reach_weight: float = 0.25
-    reach_cap: int = 40
-    collision_penalty: float = -25.0
-    q1_weight: float = 1000.0
-    success_bonus: float = 150.0
-    stop_penalty: float = -1.0
 
 
 class GraspEnv(EnvBase):

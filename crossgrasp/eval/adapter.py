@@ -31,6 +31,7 @@ from crossgrasp.adaptation.contacts import COLLISION_THRESHOLD
 from crossgrasp.adaptation.losses import point_error
 from crossgrasp.adaptation.requests import FingerKeyPoints, Requests, sample_requests
 from crossgrasp.hands import HandKinematics
+from crossgrasp.layout import ACTION_LAYOUT
 
 __all__ = ["collision_free_poses", "evaluate_adapter", "held_out_requests"]
 
@@ -66,7 +67,7 @@ def held_out_requests(
     generator: torch.Generator,
     *,
     threshold: float = COLLISION_THRESHOLD,
-    max_joint: float = 0.025,
+    max_joint: float = ACTION_LAYOUT.max_joint,
     fk: FingerKeyPoints | None = None,
     max_rounds: int = 50,
 ) -> tuple[Requests, float]:
