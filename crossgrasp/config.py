@@ -171,16 +171,21 @@ def load_config(
             merged = OmegaConf.merge(merged, OmegaConf.from_dotlist([item]))
         except OmegaConfBaseException as exc:
             raise ConfigError(f"override {item!r}: {_describe(exc, schema)}") from None
-    container = OmegaConf.to_container(merged, resolve=True)
+    if overrides:  # the file alone first, so that an error is blamed on the file or on the overrides
+        _finish(schema, OmegaConf.merge(base, OmegaConf.create(data)), where)
+        where = f"{where}with the overrides {' '.join(overrides)}: "
+    obj = _finish(schema, merged, where)
+    return obj
+
+
+def _finish(schema, merged, where: str):
+    """The dataclass of a merged config, its own checks and the declared ranges run; errors prefixed by `where`."""
+    from omegaconf import OmegaConf
+
     try:
-        obj = _build(schema, container, "")
-    except ConfigError as exc:
-        raise ConfigError(where + str(exc)) from None
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(where + str(exc)) from None
-    try:
+        obj = _build(schema, OmegaConf.to_container(merged, resolve=True), "")
         check_config(obj)
-    except ConfigError as exc:
+    except (ValueError, TypeError) as exc:
         raise ConfigError(where + str(exc)) from None
     return obj
 
