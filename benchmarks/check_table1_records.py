@@ -47,7 +47,14 @@ def main() -> int:
             return 1
         seconds = time.perf_counter() - t0
         ran = json.loads(out.read_text())["chunks"]
-    summary = {"code": code_version(), "hands": {}, "seconds": seconds, "objects": args.objects, "poses": 24, "chunk": args.chunk}
+    summary = {
+        "code": code_version(),
+        "hands": {},
+        "seconds": seconds,
+        "objects": args.objects,
+        "poses": 24,
+        "chunk": args.chunk,
+    }
     for hand in args.hands:
         want = {(r["object"], r["pose"]): r for c in committed[hand].values() for r in c["records"]}
         got = [r for c in ran[hand].values() for r in c["records"]]

@@ -293,10 +293,16 @@ def test_train_passes_the_overrides_to_the_loader(monkeypatch, capsys):
     seen = {}
     monkeypatch.setattr(training, "build_run", lambda cfg, progress: seen.setdefault("cfg", cfg))
     result = {"frames": 1, "updates": 2, "episodes": 3, "successes": 0, "demo_transitions": 4, "alpha": 0.5}
+    result["stopped"] = False
     monkeypatch.setattr(training, "train", lambda run, resume, progress: seen.update(resume=resume) or result)
     assert main(["train", "train/smoke", "sac.lr_actor=1e-3", "seed=7", "--resume", "--no-progress"]) == 0
     assert seen["cfg"].sac.lr_actor == 1e-3 and seen["cfg"].seed == 7 and seen["resume"] is True
     assert "1 frames, 2 updates, 3 episodes (0 lifted), demo transitions 4; alpha 0.5" in capsys.readouterr().out
+    # stopped early (SIGTERM, SIGINT, a STOP file): exit 3 and how to resume, on stderr
+    result["stopped"] = True
+    assert main(["train", "train/smoke", "seed=7", "--no-progress"]) == 3
+    err = capsys.readouterr().err
+    assert "stopped at 1 of 48 frames (checkpointed); resume with: crossgrasp train train/smoke seed=7 --resume" in err
 
 
 def test_synth_options_and_overrides_reach_the_recipe(monkeypatch, tmp_path, capsys):

@@ -174,6 +174,16 @@ def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
     assert train(done, resume=True)["frames"] == 48
 
 
+def test_a_run_folder_holding_a_run_is_refused_without_resume(tmp_path):
+    """Starting into a run folder that holds a checkpoint, without --resume, would overwrite it: refused, naming
+    --resume and a fresh folder, before anything is written."""
+    train(build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=16")))
+    before = (tmp_path / "checkpoint.pt").read_bytes()
+    with pytest.raises(FileExistsError, match=r"already holds a run .*--resume.*checkpoint\.out="):
+        train(build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=16")))
+    assert (tmp_path / "checkpoint.pt").read_bytes() == before
+
+
 def test_a_seeded_run_is_reproducible(tmp_path):
     a = train(build_run(_cfg(tmp_path / "a", *QUICK)))
     b = train(build_run(_cfg(tmp_path / "b", *QUICK)))
@@ -270,7 +280,8 @@ def test_env_processes_leave_sigterm_to_the_learner(monkeypatch):
 
 def test_sigterm_to_the_whole_process_group_checkpoints_instead_of_hanging(tmp_path):
     """`kill -- -PGID` (a scheduler's stop) reaches the async env worker too; the learner still finishes the batch
-    in hand, checkpoints and exits 0: the stop flag is read before the next batch is asked for."""
+    in hand, checkpoints and exits 3 (stopped early), saying how to resume: the stop flag is read before the next
+    batch is asked for."""
     import os
     import signal
     import subprocess
@@ -293,7 +304,9 @@ def test_sigterm_to_the_whole_process_group_checkpoints_instead_of_hanging(tmp_p
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert rc == 0, proc.stderr.read().decode()[-2000:]
+    err = proc.stderr.read().decode()
+    assert rc == 3, err[-2000:]  # stopped early: checkpointed, resumable
+    assert "stopped at" in err and "--resume" in err
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert 0 < state["counters"]["frames"] < 100000
 

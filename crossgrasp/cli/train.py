@@ -1,12 +1,19 @@
-"""`crossgrasp train`: SAC training of the policy from a recipe (recipes/train/), resumable."""
+"""`crossgrasp train`: SAC training of the policy from a recipe (recipes/train/), resumable.
+
+Exit status 0 when the run reached its frames, 3 (`STOPPED`) when SIGTERM, SIGINT or a STOP file ended it early
+(it checkpointed; the message says how to resume), 2 for a bad recipe or a run folder that already holds a run.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from crossgrasp.cli.args import add_verb, overrides_argument
 
-__all__ = ["add_parser", "run"]
+__all__ = ["STOPPED", "add_parser", "run"]
+
+STOPPED = 3  # the exit status of a run stopped early (SIGTERM, SIGINT, a STOP file): checkpointed, resumable
 
 
 def add_parser(verbs) -> None:
@@ -26,6 +33,13 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_train_config(args.recipe, args.overrides)
     result = train(build_run(cfg, progress=not args.no_progress), resume=args.resume, progress=not args.no_progress)
+    if result["stopped"]:
+        print(
+            f"{cfg.checkpoint.out}: stopped at {result['frames']} of {cfg.collector.total_frames} frames (checkpointed); "
+            f"resume with: crossgrasp train {args.recipe} {' '.join(args.overrides)} --resume".rstrip(),
+            file=sys.stderr,
+        )
+        return STOPPED
     print(
         f"{cfg.checkpoint.out}: {result['frames']} frames, {result['updates']} updates, {result['episodes']} episodes "
         f"({result['successes']} lifted), demo transitions {result['demo_transitions']}; "

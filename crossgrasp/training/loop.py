@@ -179,6 +179,11 @@ def train(run: TrainingRun | TrainConfig, *, resume: bool = False, progress: boo
     if resume and state.checkpoint.exists():
         state.load(run)
         log.info("resumed at %s", counters)
+    elif state.checkpoint.exists():
+        raise FileExistsError(
+            f"{state.out} already holds a run ({state.checkpoint.name}); resume it with --resume (train(run, "
+            "resume=True)), or write a new run elsewhere: checkpoint.out=<a fresh folder>"
+        )
     elif not len(run.replay.demo):
         stats = seed_demos(run, progress=progress)
         state.write_json("demos.json", {k: v for k, v in stats.items() if k != "per_object"})
