@@ -78,6 +78,19 @@ def test_non_finite_action_raises(env, bad):
         env.step(td)
 
 
+def test_a_wrong_shape_action_or_a_step_before_reset_is_one_clear_error():
+    env = GraspEnv(hand="allegro", objects="smoke")
+    td = env.fake_tensordict()
+    td["action"] = torch.zeros(env.action_spec.shape)
+    with pytest.raises(RuntimeError, match=r"GraspEnv\.step before reset: call env\.reset\(\) first"):
+        env.step(td)
+    td = env.reset()
+    td["action"] = torch.zeros(5)
+    with pytest.raises(ValueError, match=r"the action has shape \(5,\), allegro takes \(23,\): \[base dp \(3\)"):
+        env.step(td)
+    env.close()
+
+
 def test_close_twice():
     env = GraspEnv(hand="rutgers", objects="smoke")
     env.close()

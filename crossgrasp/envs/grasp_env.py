@@ -242,7 +242,16 @@ class GraspEnv(EnvBase):
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self._asset is None:
+            raise RuntimeError("GraspEnv.step before reset: call env.reset() first (it places the object and the hand)")
         action = tensordict.get("action").detach().cpu().double().numpy()
+        want = (self.layout.env_dim(self.spec.dof),)
+        if action.shape != want:
+            raise ValueError(
+                f"GraspEnv: the action has shape {action.shape}, {self.spec.name} takes {want}: [base dp (3), base dr "
+                f"(3), joint changes ({self.spec.dof}), stop (1)] (a policy-side key point action goes through "
+                "AdapterTransform first)"
+            )
         if not np.all(np.isfinite(action)):
             bad = np.flatnonzero(~np.isfinite(action)).tolist()
             raise ValueError(

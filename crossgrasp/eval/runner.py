@@ -246,6 +246,11 @@ def run_table1(
     jobs = []
     for hand in hands:
         adapter = adapter_for(hand, policy, root)
+        if adapter is None:  # no silent fallback: say what the hand drives through instead
+            note = f"{hand}: no adapter file found; it drives through the Jacobian adapter (JacobianAdapter)"
+            log.warning(note)
+            if progress is not None:
+                progress(note)
         refuse_other_files(chunks.get(hand, {}), policy, adapter, capability)
         for span, objs in spans.items():
             if span not in chunks.get(hand, {}):
