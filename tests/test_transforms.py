@@ -214,6 +214,16 @@ def test_missing_inputs_say_what_to_add():
         IBSTransform(3, SMALL_IBS)(_kp()(raw))  # allegro has 5 components
     with pytest.raises(ValueError, match="joint angles"):
         KeyPointTransform("shadow", num_surface_points=200)(raw)
+    posed = _kp()(raw.clone())
+    empty = posed.exclude(keys.SCENE_POINTS, keys.SCENE_IS_OBJECT)
+    empty[keys.SCENE_POINTS] = torch.zeros(1, 0, 3)
+    empty[keys.SCENE_IS_OBJECT] = torch.zeros(1, 0, dtype=torch.bool)
+    with pytest.raises(ValueError, match=r"scene_points is empty \(shape \(1, 0, 3\)\)"):
+        _ibs()(empty)
+    short = posed.exclude(keys.SCENE_IS_OBJECT)
+    short[keys.SCENE_IS_OBJECT] = posed[keys.SCENE_IS_OBJECT][:, :-1]
+    with pytest.raises(ValueError, match=r"scene_is_object has shape .* it must flag each scene point"):
+        _ibs()(short)
 
 
 def test_keypoint_transform_matches_the_kinematics():

@@ -60,6 +60,12 @@ class _PointFeatureTransform(Transform):
             v = td.get(key, None) if optional else require(td, key, who, hint)
             return None if v is None else flat(v, batch).detach().cpu().numpy()
 
+        raw_scene = td.get(keys.SCENE_POINTS, None)
+        if raw_scene is not None and (raw_scene.ndim < 2 or raw_scene.shape[-2] == 0):
+            raise ValueError(
+                f"{who}: {keys.SCENE_POINTS} is empty (shape {tuple(raw_scene.shape)}); the IBS needs a scene cloud "
+                "(..., N, 3) with N >= 1 (the object's and the table's points)"
+            )
         hand = get(keys.HAND_POINTS, _HAND_HINT)
         out = {
             "hand": hand,
@@ -71,6 +77,12 @@ class _PointFeatureTransform(Transform):
             "scene_normals": get(keys.SCENE_NORMALS, _SCENE_HINT, optional=True),
             "is_obj": get(keys.SCENE_IS_OBJECT, _SCENE_HINT).astype(bool),
         }
+        scene, is_obj = out["scene"], out["is_obj"]
+        if is_obj.shape[:-1] != scene.shape[:-2] or is_obj.shape[-1] != scene.shape[-2]:
+            raise ValueError(
+                f"{who}: {keys.SCENE_IS_OBJECT} has shape {tuple(is_obj.shape)}, {keys.SCENE_POINTS} "
+                f"{tuple(scene.shape)}: it must flag each scene point, shape {tuple(scene.shape[:-1])}"
+            )
         if out["comp"].max(initial=0) >= self.num_components:
             raise ValueError(
                 f"{who} was built for {self.num_components} hand components, but the hand cloud has component ids up "
