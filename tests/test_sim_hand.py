@@ -78,3 +78,15 @@ def test_every_shipped_hand_is_stable_under_pd_control(world, name):
     assert np.abs(speeds).max() < 0.5
     assert np.abs(hand.joint_positions() - target).max() < 0.1
     np.testing.assert_allclose(hand.root_pose()[0], [0, 0, 0.5], atol=1e-2)
+
+
+def test_pybullet_prints_no_banner():
+    """PyBullet's native build banner and its ``argv[0]=`` line on every connection are silenced
+    (`crossgrasp.sim.bullet`): a process that builds a world prints only what it prints itself."""
+    import subprocess
+    import sys
+
+    code = "from crossgrasp.sim.hand import make_client; make_client(); make_client(); print('done')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "done" and "argv[0]" not in out.stderr and "build time" not in out.stderr

@@ -27,9 +27,9 @@ from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
-from pybullet_utils.bullet_client import BulletClient
 
 from crossgrasp.geometry.depth import intrinsics_from_fov, look_at
+from crossgrasp.sim.bullet import BulletClient
 
 __all__ = ["CameraConfig", "DepthFrame", "fix_init_hand_pose", "projection_matrix", "render_depth", "view_matrix"]
 

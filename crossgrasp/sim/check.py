@@ -12,11 +12,11 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-import pybullet
 import torch
 
 from crossgrasp.hands.check import HandReport, check_hand_model
 from crossgrasp.hands.kinematics import HandKinematics
+from crossgrasp.sim.bullet import pybullet
 from crossgrasp.sim.hand import FloatingHand, make_client
 
 __all__ = ["FK_TOLERANCE", "check_hand", "fk_agreement"]

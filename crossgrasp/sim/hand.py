@@ -16,17 +16,16 @@ Example:
 from __future__ import annotations
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.sim.bullet import BulletClient, connect_direct
 
 __all__ = ["FloatingHand", "make_client"]
 
 
 def make_client(*, gravity: float = -10.0, time_step: float = 1.0 / 240.0) -> BulletClient:
     """A fresh DIRECT BulletClient (one per world) with fixed time stepping; never real time."""
-    client = BulletClient(connection_mode=pybullet.DIRECT)
+    client = connect_direct()
     client.setGravity(0, 0, gravity)
     client.setTimeStep(time_step)
     client.setRealTimeSimulation(0)

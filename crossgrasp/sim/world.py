@@ -16,10 +16,10 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from pybullet_utils.bullet_client import BulletClient
 
 from crossgrasp.geometry.rotations import rotvec_to_quat
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.sim.bullet import BulletClient
 from crossgrasp.sim.hand import FloatingHand, make_client
 
 __all__ = ["GraspWorld", "LiftResult", "SimConfig", "WorldState"]
