@@ -375,3 +375,14 @@ def test_evaluate_writes_the_result(monkeypatch, tmp_path, capsys):
     assert seen["poses"] == [0, 23] and seen["object_limit"] == 1 and seen["adapter"] is None
     assert json.loads(out.read_text())["success_rate"] == 0.5
     assert "allegro on smoke (2 episodes): success 50.0 %, mean Q1 of the successes 0.100" in capsys.readouterr().out
+
+
+def test_hands_list_is_light():
+    """`crossgrasp hands list` reads the YAML registry only: torch (seconds to import) stays unloaded."""
+    import subprocess
+    import sys
+
+    code = "import sys; from crossgrasp.cli import main; main(['hands', 'list']); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["allegro", "mano", "rutgers", "schunk_svh", "shadow", "False"]
