@@ -25,8 +25,8 @@ $(STAMP): pyproject.toml | system-deps
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found (crossgrasp needs Python 3.11)"; exit 1; }
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -qq --upgrade pip
-	# torch first, pinned: an unpinned resolve pulls a multi-GB CUDA build (docs/STACK.md). -qq: errors only (the
-	# machines' pip configuration names package folders that may not exist, one warning each).
+	@# torch first, pinned: an unpinned resolve pulls a multi-GB CUDA build (docs/STACK.md). -qq: errors only (the
+	@# machines' pip configuration names package folders that may not exist, one warning each).
 	$(BIN)/python -m pip install -qq $(TORCH)
 	$(BIN)/python -m pip install -qq -e ".[test,notebook,ray]" $(TORCH)
 	@touch $(STAMP)
