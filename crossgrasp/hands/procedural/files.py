@@ -33,6 +33,7 @@ def write_preset(preset: str, out: str | Path, *, name: str | None = None) -> tu
 
     Raises:
         ValueError: an unknown preset (the message lists the valid ones).
+        NotADirectoryError: `out` is a file.
     """
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; valid presets: {', '.join(sorted(PRESETS))}")
@@ -40,6 +41,11 @@ def write_preset(preset: str, out: str | Path, *, name: str | None = None) -> tu
     if name:
         params = dataclasses.replace(params, name=name)
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(
+            f"--out {out} is a file; the hand is written into a folder (its URDF, meshes/ and YAML): name a new or "
+            "existing folder"
+        )
     urdf = generate_hand(params, out)
     text = yaml.safe_dump(hand_config(params, urdf.name), sort_keys=False, default_flow_style=None)
     yaml_path = out / f"{params.name}.yaml"
