@@ -144,8 +144,11 @@ def test_the_smoke_recipes_seeded_run_gives_the_same_losses_as_before_the_redesi
     _, _, out = smoke_run
     fixture = json.loads(SMOKE_951087F.read_text())
     logged = {p.stem: _scalars(p) for p in (out / "log" / "scalars").glob("*.csv") if p.stem != "train_seconds"}
-    assert sorted(logged) == sorted(fixture["scalars"])
+    new = {"demo_episodes", "demos_done"}  # counters of the blockwise recording, logged since the redesign
+    assert sorted(set(logged) - new) == sorted(fixture["scalars"])
     for name, rows in logged.items():
+        if name in new:
+            continue
         want = [(int(step), value) for step, value in fixture["scalars"][name]]
         assert [s for s, _ in rows] == [s for s, _ in want], name
         got = [v for _, v in rows]
@@ -479,3 +482,34 @@ def test_success_grid_counts_each_hands_episodes_per_object(tmp_path):
     assert Image.open(plot_success_by_object(records, tmp_path / "grid.png")).format == "PNG"
     with pytest.raises(ValueError, match="no evaluation records"):
         plot_success_by_object({"shadow": []}, tmp_path / "empty.png")
+
+
+@pytest.mark.skipif(not (STORE / "shadow").exists(), reason="needs the committed Shadow grasps")
+def test_a_recording_killed_between_blocks_resumes_with_the_same_demonstrations(tmp_path, monkeypatch):
+    """The demonstrations are recorded in blocks (`demos.block`) with a checkpoint after each: a run killed while
+    recording resumes at the next block, and its demo buffer equals an uninterrupted run's."""
+    import crossgrasp.demos.record as record
+
+    few = ["demos.episodes=3", "demos.block=2", "collector.total_frames=0", "sac.bc_updates=0", "eval.every_frames=0"]
+    whole = build_run(_cfg(tmp_path / "whole", *few))
+    train(whole)
+    real, calls = record.record_demos, []
+
+    def killed_in_the_second_block(*args, **kwargs):
+        calls.append(kwargs["start"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the process dies while recording the second block
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(record, "record_demos", killed_in_the_second_block)
+    with pytest.raises(KeyboardInterrupt):
+        train(build_run(_cfg(tmp_path / "cut", *few)))
+    state = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)
+    assert state["counters"]["demo_episodes"] == 2 and not state["counters"]["demos_done"]
+    monkeypatch.setattr(record, "record_demos", real)
+    resumed = build_run(_cfg(tmp_path / "cut", *few))
+    train(resumed, resume=True)
+    assert calls == [0, 2] and resumed.state.counters["demo_episodes"] == 3
+    n = len(whole.replay.demo)
+    assert len(resumed.replay.demo) == n > 0
+    assert torch.equal(resumed.replay.demo.storage[:n]["action"], whole.replay.demo.storage[:n]["action"])

@@ -74,6 +74,7 @@ def record_demos(
     progress: bool = False,
     on_step: Callable | None = None,
     max_episodes: int | None = None,
+    start: int = 0,
 ) -> tuple[list[TensorDictBase], dict]:
     """One demonstration per stored grasp of `objects` (at most `grasps_per_object` each).
 
@@ -85,6 +86,7 @@ def record_demos(
         progress: a progress bar.
         on_step: called with the env after every step (e.g. to render a GIF frame).
         max_episodes: stop after this many episodes.
+        start: skip the first `start` episodes of the list (a recording that goes on in blocks).
 
     Returns:
         (trajectories, stats): stats has episodes, successes, success_rate, steps, seconds, per-object counts and
@@ -100,6 +102,7 @@ def record_demos(
         if name in done:
             g = store.load(name)
             jobs += [(name, i, g.hand_pose[i], g.q[i]) for i in range(min(len(g), config.grasps_per_object))]
+    jobs = jobs[start:]
     if max_episodes is not None:
         jobs = jobs[:max_episodes]
     bar = None

@@ -33,6 +33,7 @@ def __getattr__(name: str):
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'crossgrasp.hands' has no attribute {name!r}")
 
+
 __all__ = [
     "CONFIG_DIR",
     "FingerSpec",

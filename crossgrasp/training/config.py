@@ -126,6 +126,7 @@ class DemoSettings:
 
     store: str | None = "data/grasps"
     episodes: int = setting(0, ge=0)
+    block: int = setting(25, ge=1)  # episodes recorded between two chances to checkpoint (a resumable recording)
     per_object: int = setting(20, ge=1)
     start: str = setting("initial", choices=("initial", "pregrasp"))
     from_replay: str | None = None

@@ -184,7 +184,7 @@ def train(run: TrainingRun | TrainConfig, *, resume: bool = False, progress: boo
             f"{state.out} already holds a run ({state.checkpoint.name}); resume it with --resume (train(run, "
             "resume=True)), or write a new run elsewhere: checkpoint.out=<a fresh folder>"
         )
-    elif not len(run.replay.demo):
+    if not counters["demos_done"]:  # a fresh run, or one killed while recording its demonstrations
         stats = seed_demos(run, progress=progress)
         state.write_json("demos.json", {k: v for k, v in stats.items() if k != "per_object"})
     if counters["bc_updates"] < cfg.sac.bc_updates and (bc := clone_actor(run, progress=progress)):

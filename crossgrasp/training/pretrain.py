@@ -27,27 +27,68 @@ __all__ = ["clone_actor", "seed_demos", "warm_up_critic"]
 
 
 def seed_demos(run, *, progress: bool = False) -> dict:
-    """Fill the demo buffer as the recipe's `demos` section says; returns the expert's statistics."""
+    """Fill the demo buffer as the recipe's `demos` section says; returns the expert's statistics.
+
+    Recorded demonstrations go into the buffer in blocks of `demos.block` episodes, and the run checkpoints after
+    every block once `checkpoint.every_seconds` have passed: a recording killed after some blocks resumes at the next
+    one (`counters["demo_episodes"]`). Block b is seeded with seed + b, so the demonstrations are the same whether
+    the recording was interrupted or not."""
     from crossgrasp.demos.episodes import DemoConfig
     from crossgrasp.demos.record import RecordConfig, record_demos
     from crossgrasp.demos.store import GraspStore
 
-    cfg, d = run.config, run.config.demos
+    cfg, d, counters = run.config, run.config.demos, run.state.counters
     if d.from_replay:
-        return _demos_from_replay(run, Path(d.from_replay))
+        stats = _demos_from_replay(run, Path(d.from_replay))
+        counters["demos_done"] = 1
+        return stats
     if d.episodes <= 0 or not d.store:
+        counters["demos_done"] = 1
         return {"episodes": 0}
     store = GraspStore(d.store, run.spec.name)
-    rec = RecordConfig(
-        grasps_per_object=d.per_object, ibs=cfg.observation.ibs, num_surface_points=cfg.observation.num_surface_points,
-        seed=cfg.seed, demo=DemoConfig(start=d.start),
-    )  # fmt: skip
     objects = run.objects.subset([n for n in run.objects.names if n in set(store.done())])
-    trajectories, stats = record_demos(run.spec, store, objects, rec, max_episodes=d.episodes, progress=progress)
-    if trajectories:
-        run.replay.extend_demos(torch.cat([t.reshape(-1) for t in trajectories]).select(*stored_keys()))
-        run.state.counters["demo_transitions"] = len(run.replay.demo)
-    return stats
+    blocks = run.state.demo_blocks
+    t_ckpt = time.monotonic()
+    while counters["demo_episodes"] < d.episodes:
+        block = counters["demo_episodes"] // d.block
+        rec = RecordConfig(
+            grasps_per_object=d.per_object, ibs=cfg.observation.ibs,
+            num_surface_points=cfg.observation.num_surface_points, seed=cfg.seed + block, demo=DemoConfig(start=d.start),
+        )  # fmt: skip
+        want = min(d.block, d.episodes - counters["demo_episodes"])
+        trajectories, stats = record_demos(
+            run.spec, store, objects, rec, max_episodes=want, start=counters["demo_episodes"], progress=progress
+        )
+        if trajectories:
+            run.replay.extend_demos(torch.cat([t.reshape(-1) for t in trajectories]).select(*stored_keys()))
+        blocks.append({k: v for k, v in stats.items() if k != "per_object"})
+        counters["demo_transitions"] = len(run.replay.demo)
+        counters["demo_episodes"] += want
+        if len(trajectories) < want:  # the store has no more grasps to demonstrate
+            break
+        if counters["demo_episodes"] < d.episodes and time.monotonic() - t_ckpt >= cfg.checkpoint.every_seconds:
+            run.state.save(run)
+            t_ckpt = time.monotonic()
+    counters["demos_done"] = 1
+    return _merge_blocks(blocks)
+
+
+def _merge_blocks(blocks: list[dict]) -> dict:
+    """The statistics of a recording made in blocks, as one recording's."""
+    if len(blocks) == 1:
+        return blocks[0]
+    if not blocks:
+        return {"episodes": 0}
+    merged = dict(blocks[0])
+    for key in ("episodes", "successes", "steps", "seconds"):
+        merged[key] = sum(b.get(key, 0) for b in blocks)
+    merged["per_episode"] = [e for b in blocks for e in b.get("per_episode", [])]
+    merged["objects"] = len({e["object"] for e in merged["per_episode"]})
+    n = merged["episodes"]
+    merged["success_rate"] = merged["successes"] / n if n else 0.0
+    merged["mean_steps"] = merged["steps"] / n if n else 0.0
+    merged["blocks"] = len(blocks)
+    return merged
 
 
 def _demos_from_replay(run, path: Path) -> dict:

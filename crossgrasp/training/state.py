@@ -29,6 +29,7 @@ __all__ = ["FORMAT", "TrainState"]
 FORMAT = "crossgrasp-train-2"
 COUNTERS = (
     "frames", "updates", "adapter_updates", "bc_updates", "critic_warmup", "episodes", "successes", "demo_transitions",
+    "demo_episodes", "demos_done",
 )  # fmt: skip
 
 
@@ -43,6 +44,7 @@ class TrainState:
         self.out = Path(out)
         self.counters: dict = {k: 0 for k in COUNTERS} | {"train_seconds": 0.0}
         self.evals: list[dict] = []
+        self.demo_blocks: list[dict] = []  # the recording's statistics, a block at a time (pretrain.seed_demos)
         self.code = code_version()  # the code this process runs (HEAD may move on while it trains)
 
     @property
@@ -66,6 +68,7 @@ class TrainState:
             "counters": dict(self.counters),
             "adapter": None if run.cotrain is None else run.cotrain.state_dict(),
             "evals": list(self.evals),
+            "demo_blocks": list(self.demo_blocks),
             "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "env": run.env.base_env.rng},
             "replay_sizes": run.replay.sizes(),
         }
@@ -143,6 +146,7 @@ class TrainState:
             run.cotrain.load_state_dict(state["adapter"])
         self.counters.update(state["counters"])  # in place: the loop and the updates hold this dict
         self.evals[:] = state.get("evals", [])
+        self.demo_blocks[:] = state.get("demo_blocks", [])
         torch.set_rng_state(state["rng"]["torch"])
         np.random.set_state(state["rng"]["numpy"])
         run.env.base_env.rng = state["rng"]["env"]
