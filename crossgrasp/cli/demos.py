@@ -20,8 +20,12 @@ def add_parser(verbs) -> None:
         p.add_argument("--hand", default="shadow", help="a hand name or YAML path")
         p.add_argument("--store", type=Path, default=Path("data/grasps"), help="the grasp store's root")
         p.add_argument("--objects", default="train", help="the object set the grasps are of")
-        p.add_argument("--ibs-v", type=at_least(1), default=10, help="IBS grid resolution of the recorded observations")
-        p.add_argument("--ibs-points", type=at_least(1), default=512, help="IBS points of the recorded observations")
+        p.add_argument(
+            "--ibs-v", type=at_least(1), default=10, help="IBSConfig.v (grid half-cells) of the recorded observations"
+        )
+        p.add_argument(
+            "--ibs-num-points", type=at_least(1), default=512, help="IBSConfig.num_points of the recorded observations"
+        )
         p.add_argument(
             "--start", choices=("initial", "pregrasp"), default="initial",
             help="initial: from the env's start distribution via the pre-grasp (the paper); pregrasp: at the pre-grasp",
@@ -52,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     spec = load_hand(args.hand)
     store = GraspStore(args.store, spec.name)
-    ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_points)
+    ibs = IBSConfig(v=args.ibs_v, num_points=args.ibs_num_points)
     demo = DemoConfig(start=args.start)
     if args.action == "gif":
         g = save_demo_gif(
