@@ -156,3 +156,23 @@ def test_run_transfer_refuses_a_bad_thread_count(tmp_path):
 
     with pytest.raises(ValueError, match="threads must be >= 1, got 0"):
         run_transfer(load_transfer_recipe(hand="allegro"), load_hand("allegro"), tmp_path, threads=0)
+
+
+def test_non_finite_link_positions_fail_the_hand_check(monkeypatch):
+    """A URDF PyBullet poses with NaN (e.g. links listed before their parents) fails the check: NaN is never an
+    agreement (``max(0.0, nan)`` is 0.0)."""
+    import numpy as np
+
+    from crossgrasp.sim import check
+    from crossgrasp.sim.hand import FloatingHand
+
+    real = FloatingHand.link_poses
+
+    def with_nan(self, names):
+        poses = real(self, names).copy()
+        poses[1, 0, 3] = np.nan
+        return poses
+
+    monkeypatch.setattr(FloatingHand, "link_poses", with_nan)
+    r = check.check_hand(TOY_YAML)
+    assert not r.ok and "non-finite (NaN) link positions" in r.errors[0]

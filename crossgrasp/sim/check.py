@@ -25,7 +25,8 @@ FK_TOLERANCE = 1e-5  # m: PyBullet and pytorch_kinematics agree to float precisi
 
 
 def fk_agreement(kin: HandKinematics, samples: int = 5, seed: int = 0) -> float:
-    """Max distance (m) between link origins from PyBullet and from `kin`, over random joint configurations."""
+    """Max distance (m) between link origins from PyBullet and from `kin`, over random joint configurations; inf
+    when either side gives a non-finite position (a NaN is a failure, never an agreement: `max(0.0, nan)` is 0.0)."""
     client = make_client()
     try:
         body = FloatingHand(client, kin.spec)
@@ -38,7 +39,10 @@ def fk_agreement(kin: HandKinematics, samples: int = 5, seed: int = 0) -> float:
         err = 0.0
         for b in range(samples):
             body.reset_joints(q[b].numpy())
-            err = max(err, float(np.abs(body.link_poses(kin.link_names)[:, :3, 3] - ours[b, :, :3, 3]).max()))
+            gap = np.abs(body.link_poses(kin.link_names)[:, :3, 3] - ours[b, :, :3, 3])
+            if not np.all(np.isfinite(gap)):
+                return float("inf")
+            err = max(err, float(gap.max()))
         return err
     finally:
         client.disconnect()
@@ -57,6 +61,11 @@ def check_hand(name_or_path: str | Path, *, tolerance: float = FK_TOLERANCE) -> 
     except pybullet.error as exc:  # PyBullet reports load failures as a bare "error" exception
         return dataclasses.replace(report, errors=(f"PyBullet could not load {report.kin.spec.urdf_path}: {exc}",))
     errors = ()
-    if err > tolerance:
+    if not np.isfinite(err):
+        errors = (
+            "PyBullet or pytorch_kinematics gives non-finite (NaN) link positions: the URDF may list links before "
+            "their parents, or a joint's frame is degenerate",
+        )
+    elif err > tolerance:
         errors = (f"PyBullet and pytorch_kinematics disagree on link positions by {err:.2e} m",)
     return dataclasses.replace(report, fk_error=err, errors=errors)
