@@ -63,6 +63,26 @@ def test_check_env_refuses_empty_runs():
         check_env("allegro", episodes=0)
 
 
+def test_check_env_fails_on_non_finite_observations(monkeypatch):
+    """A hand or object that makes NaN positions fails the env check (it said OK before), naming the key."""
+    import numpy as np
+
+    from crossgrasp.envs.check import check_env
+    from crossgrasp.sim.world import GraspWorld
+
+    real = GraspWorld.object_pose
+
+    def nan_pose(self):
+        pos, quat = real(self)
+        return np.full_like(pos, np.nan), quat
+
+    r = check_env("allegro", episodes=1, max_steps=3, progress=False)
+    assert r.ok and r.non_finite == {}
+    monkeypatch.setattr(GraspWorld, "object_pose", nan_pose)
+    r = check_env("allegro", episodes=1, max_steps=3, progress=False)
+    assert not r.ok and any("object" in k for k in r.non_finite), r.non_finite
+
+
 def test_ibs_picture_refuses_a_bad_distance_and_an_unknown_object(tmp_path):
     from crossgrasp.viz.ibs import ibs_picture
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from crossgrasp.cli.args import add_verb, at_least
 
@@ -30,6 +31,10 @@ def run(args: argparse.Namespace) -> int:
         args.hand, objects=args.objects, split=args.split, episodes=args.episodes, max_steps=args.max_steps,
         seed=args.seed,
     )  # fmt: skip
+    if not r.ok:
+        where = ", ".join(f"{k} at {n} steps" for k, n in sorted(r.non_finite.items()))
+        print(f"FAIL: non-finite values in the observations ({where}) over {r.steps} steps", file=sys.stderr)
+        return 1
     print(
         f"OK: {r.steps} steps in {r.episodes} episodes, {r.steps_per_s:.0f} steps/s (episode resets and lift tests included)"
     )

@@ -33,6 +33,8 @@ class EnvCheck:
         steps_per_s: env steps per second, episode resets and lift tests included.
         flags: counts: ``episodes``, ``near_contact_steps`` (a finger with more than 3 IBS points near contact),
             ``collision_steps``, and at the episodes' ends ``stopped``, ``success``, ``object_lost``, ``truncated``.
+        non_finite: per observation key, the steps at which it held a NaN or an infinity (a broken hand or object:
+            the check fails).
     """
 
     hand: str
@@ -41,6 +43,11 @@ class EnvCheck:
     steps: int
     steps_per_s: float
     flags: dict[str, int]
+    non_finite: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return not self.non_finite
 
 
 def check_env(
@@ -70,6 +77,7 @@ def check_env(
     try:
         check_env_specs(env, seed=seed)
         flags: Counter = Counter()
+        bad: Counter = Counter()
         g = torch.Generator().manual_seed(seed)
         high = env.action_spec.space.high
         steps, t0 = 0, time.perf_counter()
@@ -81,6 +89,9 @@ def check_env(
                 td["action"] = (torch.rand(high.shape, generator=g) * 2 - 1) * high
                 td = env.step(td)["next"]
                 steps += 1
+                for key, value in td.items(include_nested=True, leaves_only=True):
+                    if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                        bad[key if isinstance(key, str) else ".".join(key)] += 1
                 flags["near_contact_steps"] += int((td[keys.NEAR_CONTACT] > 3).any())
                 flags["collision_steps"] += int(td[keys.COLLISION].any())
                 if td["done"].item():
@@ -92,5 +103,11 @@ def check_env(
     finally:
         env.close()
     return EnvCheck(
-        hand=name, objects=objects_name, episodes=flags["episodes"], steps=steps, steps_per_s=rate, flags=dict(flags)
+        hand=name,
+        objects=objects_name,
+        episodes=flags["episodes"],
+        steps=steps,
+        steps_per_s=rate,
+        flags=dict(flags),
+        non_finite=dict(bad),
     )
