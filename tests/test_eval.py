@@ -197,7 +197,7 @@ def test_table1_in_resumed_chunks_gives_the_whole(tmp_path, capsys):
 def test_shipped_policy_reproduces_the_committed_table1_records(tmp_path, monkeypatch):
     """The runner on a piece of the committed Table 1 (Shadow, the first YCB object, three poses, --episode-seed 1)
     gives each episode the record benchmarks/results/table1_full.json holds for it, field by field and bit for bit,
-    with the policy and adapter files it records. Those records ran torch's AVX2 CPU kernels: other kernels (AVX512)
+    with the policy and adapter files it records and the lift test they ran ("legacy"). Those records ran torch's AVX2 CPU kernels: other kernels (AVX512)
     round a few matrix products differently and the trajectories part within a few dozen steps, so the worker is
     started with them."""
     if torch.backends.cpu.get_cpu_capability() not in ("AVX2", "AVX512"):
@@ -209,7 +209,7 @@ def test_shipped_policy_reproduces_the_committed_table1_records(tmp_path, monkey
     monkeypatch.setenv("ATEN_CPU_CAPABILITY", "avx2")  # read by torch in the spawned worker
     out = tmp_path / "piece.json"
     argv = ["--policy", str(POLICY), "--hands", "shadow", "--objects", "1", "--poses", "14", "18", "19",
-            "--episode-seed", "1", "--workers", "1", "--out", str(out)]  # fmt: skip
+            "--episode-seed", "1", "--workers", "1", "--out", str(out), "lift_procedure=legacy"]  # fmt: skip
     assert main(argv) == 0
     chunk = json.loads(out.read_text())["chunks"]["shadow"]["0-1"]
     assert chunk["torch_cpu_capability"] == "AVX2"

@@ -39,11 +39,12 @@ def _bc_loss(run, batch) -> float:
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     """One run of the smoke recipe with the committed grasps (~30 s), shared by the tests that read it: the
-    `TrainingRun`, what `train` returned, and its folder."""
+    `TrainingRun`, what `train` returned, and its folder. It runs the legacy lift test (``sim.lift_procedure``), as
+    the run of tests/fixtures/smoke_run_951087f_avx2.json did."""
     if not (STORE / "shadow").exists():
         pytest.skip("needs the committed Shadow grasps")
     out = tmp_path_factory.mktemp("smoke")
-    run = build_run(_cfg(out))
+    run = build_run(_cfg(out, "sim.lift_procedure=legacy"))
     return run, train(run), out
 
 

@@ -67,7 +67,10 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         if recipe.out is None:
             raise ValueError("--report needs a result file: out=FILE (or --out FILE)")
-        chunks = load_table1(recipe.out, max_steps=recipe.max_steps, episode_seed=recipe.episode_seed, **shown)
+        chunks = load_table1(
+            recipe.out, max_steps=recipe.max_steps, episode_seed=recipe.episode_seed,
+            lift_procedure=recipe.lift_procedure, **shown,
+        )  # fmt: skip
     else:
         chunks = run_table1(**s, resume=args.resume, progress=lambda line: print(line, flush=True))["chunks"]
     print("\n".join(table1_report(chunks, hands=s["hands"], **shown)))

@@ -23,6 +23,7 @@ from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, demo_rollout
 from crossgrasp.demos.store import GraspStore
 from crossgrasp.geometry.ibs import IBSConfig
 from crossgrasp.hands import HandKinematics, HandSpec
+from crossgrasp.sim.world import SimConfig
 
 __all__ = ["RecordConfig", "make_demo_env", "record_demos"]
 
@@ -40,6 +41,7 @@ class RecordConfig:
         drop_intermediates: drop the large clouds from the recorded data (what a replay buffer should hold).
         demo: the demonstrations' settings.
         seed: seeds the env.
+        sim: the env's physics and lift test (the training recipe's `sim`: the demos' stops run its lift test).
     """
 
     grasps_per_object: int = 20
@@ -48,6 +50,7 @@ class RecordConfig:
     drop_intermediates: bool = True
     demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
     seed: int = 0
+    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
 
 
 def make_demo_env(spec: HandSpec, objects, config: RecordConfig):
@@ -62,7 +65,7 @@ def make_demo_env(spec: HandSpec, objects, config: RecordConfig):
         drop_intermediates=config.drop_intermediates, seed=config.seed,
     )  # fmt: skip
     observation = [t for t in chain if not isinstance(t, AdapterTransform)]
-    return TransformedEnv(GraspEnv(hand=spec, objects=objects, seed=config.seed), Compose(*observation))
+    return TransformedEnv(GraspEnv(hand=spec, objects=objects, seed=config.seed, sim=config.sim), Compose(*observation))
 
 
 def record_demos(

@@ -4,13 +4,12 @@ A candidate is teleported into its grasp (hand frame pose and joints) beside the
 `close_hand` -> Q1 -> `lift` sequence as `GraspEnv`'s stop runs. It is kept when the lift succeeds and Q1 >= `min_q1`
 (the paper's threshold 0.04 by default) in each of `repeats` trials.
 
-Why repeats: the world is restored to the settled object (PyBullet `saveState` / `restoreState`) before every trial,
-but the solver's warm-start state is not part of a snapshot, and for borderline grasps the lift test's verdict depends
-on it. Measured on 24 Shadow candidates on a sphere, checked twice in a row and once each in a fresh world: 4 of the
-24 verdicts changed between the two passes. Neither disabling the object's sleeping nor a fresh base constraint per
-trial made the verdicts independent of the history; a fresh PyBullet world per trial would (~0.3 s per trial to load
-the hand and the object again, about the cost of the trial itself), so we do not. A grasp kept only when it holds in
-every trial is one the demonstrations can rely on.
+Trials are independent: the world is restored to the settled object (PyBullet `saveState` / `restoreState`) before
+every trial, and with the default `SimConfig` (`deterministic_pairs`, `flush_contacts`) a trial is bit-identical to the
+same trial in a fresh world, whatever ran before it (BENCHMARKS.md, "Lift test"). Repeats (`repeats`) then return the
+same verdict; they matter for `lift_procedure` "legacy", whose verdicts depend on the trials run before (the solver's
+pair order and contact caches are not part of a snapshot), where a grasp kept only when it holds in every trial is one
+the demonstrations can rely on.
 
 Example:
     >>> from crossgrasp.hands import load_hand

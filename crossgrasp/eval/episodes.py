@@ -216,6 +216,7 @@ def evaluate_policy_file(
     episodes_of: Sequence[int] | None = None,
     episode_seed: int | None = None,
     root: str | Path | None = None,
+    lift_procedure: str = "grip",
 ) -> dict:
     """A policy file (`crossgrasp.training.policy`) on the fixed test episodes of `objects` with `hand`.
 
@@ -237,6 +238,8 @@ def evaluate_policy_file(
         episode_seed: seed each episode on its own (`reseed_episode`), so that any subset of the episodes gives the
             records it has in the whole.
         root: the checkout that the paths in the result are relative to (default: `checkout_root()`).
+        lift_procedure: the lift test of the env's stop (`SimConfig.lift_procedure`; "legacy" for records made
+            before it was a setting).
 
     Returns:
         `evaluate_policy`'s result with what was evaluated: the settings above, the policy's training meta
@@ -249,6 +252,7 @@ def evaluate_policy_file(
     from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
     from crossgrasp.provenance import code_version, file_sha256
+    from crossgrasp.sim.world import SimConfig
     from crossgrasp.training.config import ObservationSettings
     from crossgrasp.training.env import make_grasp_env
     from crossgrasp.training.policy import load_policy, read_policy
@@ -262,7 +266,8 @@ def evaluate_policy_file(
     objs = load_object_set(objects)
     if object_limit is not None:
         objs = objs.subset(objs.names[:object_limit])
-    env = make_grasp_env(spec, obs, objs, seed, adapter=module, split="test", max_steps=max_steps)
+    sim = SimConfig(lift_procedure=lift_procedure)
+    env = make_grasp_env(spec, obs, objs, seed, adapter=module, split="test", max_steps=max_steps, sim=sim)
     try:
         actor = load_policy(policy, spec, example=env.reset())
         episodes = test_episodes(len(objs), poses)
@@ -293,7 +298,7 @@ def evaluate_policy_file(
         "policy": in_checkout(policy, root), "hand": spec.name,
         "adapter": in_checkout(adapter, root) if adapter else "jacobian", "objects": objects,
         "object_limit": object_limit, "poses": None if poses is None else list(poses), "max_steps": max_steps,
-        "seed": seed, "episode_seed": episode_seed, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
+        "seed": seed, "episode_seed": episode_seed, "lift_procedure": lift_procedure, "trained_on": meta.get("hand"), "policy_counters": meta.get("counters"),
         "policy_code": meta.get("code"), "eval_code": code, "policy_sha256": file_sha256(policy),
         "adapter_sha256": file_sha256(adapter) if adapter else None,
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(), **result,

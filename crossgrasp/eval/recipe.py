@@ -2,7 +2,8 @@
 
 Keys: ``policy`` (a policy file; the shipped one when null), ``hands``, ``objects`` (the first N YCB test objects),
 ``poses`` (indices into the 24 fixed test poses), ``max_steps``, ``workers``, ``episode_seed`` (each episode seeded on
-its own; null: one random stream per job), ``chunk`` (objects per job; 0: a hand per job), ``out`` (the result file).
+its own; null: one random stream per job), ``chunk`` (objects per job; 0: a hand per job), ``out`` (the result file),
+``lift_procedure`` (the lift test of the env's stop: `SimConfig.lift_procedure`).
 Unknown keys, wrong types and values out of range are refused before any episode runs.
 
 Example:
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from crossgrasp.config import load_config, recipe_path, setting
 from crossgrasp.eval.episodes import NUM_TEST_POSES
-from crossgrasp.eval.runner import DEFAULT_POSES, HANDS
+from crossgrasp.eval.runner import DEFAULT_POSES, HANDS, LIFT_PROCEDURES
 
 __all__ = ["Table1Recipe", "load_table1_recipe"]
 
@@ -37,6 +38,7 @@ class Table1Recipe:
     episode_seed: int | None = None
     chunk: int = setting(0, ge=0)
     out: str | None = None
+    lift_procedure: str = setting("grip", choices=LIFT_PROCEDURES)  # `SimConfig.lift_procedure` of the env's stop
 
     def settings(self) -> dict:
         """The keyword arguments of `crossgrasp.eval.runner.run_table1` (without resume / progress)."""

@@ -36,13 +36,14 @@ def load_table1(
     max_steps: int = 200,
     episode_seed: int | None = None,
     chunk: int = 0,
+    lift_procedure: str = "grip",
 ) -> dict[str, dict]:
     """The finished chunks of the result file `out`, which must have been made with these settings.
 
     Args:
         out: a result file of `crossgrasp.eval.runner.run_table1`.
         policy: the policy file (default: the shipped one in the checkout).
-        objects, poses, max_steps, episode_seed, chunk: the run's settings (`run_table1`).
+        objects, poses, max_steps, episode_seed, chunk, lift_procedure: the run's settings (`run_table1`).
 
     Returns:
         hand -> span -> chunk result.
@@ -52,7 +53,8 @@ def load_table1(
     """
     policy = checkout_root() / DEFAULT_POLICY if policy is None else policy
     settings = {"policy": in_checkout(policy), "objects": objects, "poses": [int(p) for p in poses],
-                "max_steps": max_steps, "episode_seed": episode_seed, "chunk": chunk}  # fmt: skip
+                "max_steps": max_steps, "episode_seed": episode_seed, "chunk": chunk,
+                "lift_procedure": lift_procedure}  # fmt: skip
     return read_chunks(out, settings, flag="--report")
 
 

@@ -53,7 +53,10 @@ log = logging.getLogger(__name__)
 HANDS = ("shadow", "schunk_svh", "mano", "rutgers", "allegro")  # the hands of the paper's Table 1, in its order
 DEFAULT_POLICY = Path("checkpoints") / "policy" / "shadow_cpu" / "policy.pt"  # the shipped policy, in the checkout
 DEFAULT_POSES = (0, 3, 9, 14, 18, 23)  # a subset of the 24 test poses spread over elevations and azimuths
-SETTINGS = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk")  # what a resumed file must share
+# what a resumed file must share
+SETTINGS = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk", "lift_procedure")
+LIFT_PROCEDURES = ("grip", "legacy")  # `SimConfig.lift_procedure`: the lift test of the env's stop
+RECORDED_BEFORE = {"lift_procedure": "legacy"}  # what files written before a setting was recorded ran
 
 
 def object_spans(objects: int, chunk: int) -> dict[str, range]:
@@ -79,6 +82,7 @@ def check_settings(
     workers: int = 1,
     episode_seed: int | None = None,
     chunk: int = 0,
+    lift_procedure: str = "grip",
 ) -> None:
     """Refuse settings that cannot make a Table 1 run.
 
@@ -110,6 +114,8 @@ def check_settings(
         raise ValueError(
             f"--chunk {chunk} needs --episode-seed (an integer): unseeded episodes depend on the ones run before them"
         )
+    if lift_procedure not in LIFT_PROCEDURES:
+        raise ValueError(f"lift_procedure must be one of {', '.join(LIFT_PROCEDURES)}, got {lift_procedure!r}")
 
 
 def read_chunks(out: str | Path, settings: dict, *, flag: str = "--resume") -> dict[str, dict]:
@@ -131,7 +137,8 @@ def read_chunks(out: str | Path, settings: dict, *, flag: str = "--resume") -> d
         raise ValueError(f"{flag}: {out} does not exist (--out must be a result file of an earlier run)")
     try:
         old = json.loads(out.read_text())
-        kept = {k: old["args"][k] for k in SETTINGS}
+        kept = {k: old["args"][k] for k in SETTINGS if k in old["args"] or k not in RECORDED_BEFORE}
+        kept |= {k: v for k, v in RECORDED_BEFORE.items() if k not in old["args"]}
         if Path(kept["policy"]).is_absolute():  # a file written before paths were kept relative to the checkout
             kept["policy"] = in_checkout(kept["policy"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -197,6 +204,7 @@ def run_table1(
     out: str | Path | None = None,
     resume: bool = False,
     progress: Callable[[str], None] | None = None,
+    lift_procedure: str = "grip",
 ) -> dict:
     """Run the policy on the first `objects` YCB test objects x `poses` with every hand of `hands`.
 
@@ -213,6 +221,8 @@ def run_table1(
         out: the result file, rewritten atomically after every chunk; None: nothing is written.
         resume: keep the finished chunks of `out` (made with the same settings) and run the rest.
         progress: called with one line per finished chunk (the lines are logged too).
+        lift_procedure: the lift test of the env's stop (`SimConfig.lift_procedure`); files written before it was
+            recorded ran "legacy".
 
     Returns:
         The result file's content: "args", "results" (finished hands), "chunks".
@@ -230,7 +240,7 @@ def run_table1(
     hands, poses = list(hands), [int(p) for p in poses]
     check_settings(
         hands=hands, objects=objects, poses=poses, max_steps=max_steps, workers=workers, episode_seed=episode_seed,
-        chunk=chunk,
+        chunk=chunk, lift_procedure=lift_procedure,
     )  # fmt: skip
     if not policy.is_file():
         raise ValueError(f"--policy: no policy file at {policy}")
@@ -238,7 +248,7 @@ def run_table1(
         raise ValueError("--resume needs --out (the file whose finished chunks are kept)")
     spans = object_spans(objects, chunk)
     settings = {"policy": in_checkout(policy, root), "objects": objects, "poses": poses, "max_steps": max_steps,
-                "episode_seed": episode_seed, "chunk": chunk}  # fmt: skip
+                "episode_seed": episode_seed, "chunk": chunk, "lift_procedure": lift_procedure}  # fmt: skip
     chunks: dict[str, dict] = {}
     if resume and Path(out).exists():
         chunks = read_chunks(out, settings, flag="--resume")
@@ -253,6 +263,7 @@ def run_table1(
                     "policy": str(policy), "hand": hand, "adapter": None if adapter is None else str(adapter),
                     "objects": "ycb", "object_limit": objects, "poses": poses, "max_steps": max_steps,
                     "episode_seed": episode_seed, "episodes_of": list(objs), "root": str(root),
+                    "lift_procedure": lift_procedure,
                 }))  # fmt: skip
     done: dict[str, dict] = {}
 
@@ -266,7 +277,7 @@ def run_table1(
     def content() -> dict:
         args = {"policy": settings["policy"], "hands": hands, "objects": objects, "poses": poses, "max_steps": max_steps,
                 "workers": workers, "episode_seed": episode_seed, "chunk": chunk, "resume": resume,
-                "out": None if out is None else in_checkout(out, root)}  # fmt: skip
+                "out": None if out is None else in_checkout(out, root), "lift_procedure": lift_procedure}  # fmt: skip
         return {"args": args, "results": [done[h] for h in hands if h in done], "chunks": chunks}
 
     for hand in hands:

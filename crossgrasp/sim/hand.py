@@ -129,13 +129,21 @@ class FloatingHand:
         for ji, v in self._full(q):
             self.client.resetJointState(self.body, ji, v, 0.0)
 
-    def set_joint_targets(self, q: np.ndarray) -> None:
-        """PD position targets for the actuated joints; coupled joints target ratio x their driver's target."""
+    def set_joint_targets(self, q: np.ndarray, force: np.ndarray | None = None) -> None:
+        """PD position targets for the actuated joints; coupled joints target ratio x their driver's target.
+
+        Args:
+            q: (C,) targets.
+            force: (C,) the most each joint's motor may exert (N m; coupled joints take their driver's), default
+                the spec's `pd.force` for every joint.
+        """
         pd = self.spec.pd
-        for ji, v in self._full(q):
+        limit = [pd.force] * self.num_joints if force is None else np.asarray(force, dtype=float).tolist()
+        limit += [limit[d] for _, d, _, _ in self.coupled]
+        for (ji, v), f in zip(self._full(q), limit, strict=True):
             self.client.setJointMotorControl2(
                 self.body, ji, self.client.POSITION_CONTROL, targetPosition=v,
-                positionGain=pd.position_gain, velocityGain=pd.velocity_gain, force=pd.force,
+                positionGain=pd.position_gain, velocityGain=pd.velocity_gain, force=float(f),
             )  # fmt: skip
 
     def joint_positions(self) -> np.ndarray:

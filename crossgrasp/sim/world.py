@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from pybullet_utils.bullet_client import BulletClient
 
+from crossgrasp.config import setting
 from crossgrasp.geometry.rotations import rotvec_to_quat
 from crossgrasp.hands.spec import HandSpec
 from crossgrasp.sim.hand import FloatingHand, make_client
@@ -44,8 +45,8 @@ class SimConfig:
             over every time), so we drop from 1 cm and objects keep the upright pose of their mesh files.
         settle_time: at most this long (s) for the dropped object to come to rest.
         close_time, squeeze_time: durations (s) of the closing and squeezing phases of the lift test.
-        close_speed, thumb_close_speed: joint speeds (rad/s) while closing; squeezing uses twice these.
-        close_force: joint motor force while closing and squeezing (N m).
+        close_speed, thumb_close_speed: joint speeds (rad/s) while closing (the legacy squeeze uses twice these).
+        close_force: joint motor force while closing (and in the legacy squeeze) (N m).
         lift_height: how far the hand is lifted (m); lift_time: in how long (s).
         hold_time: how long (s), at most, the lifted object is watched for before the verdict.
         close_until_touch: the closing phase ends as soon as every closing joint has frozen on a touch (the rest of
@@ -57,6 +58,24 @@ class SimConfig:
         lift_force: the base constraint's force during the lift (N).
         lost_speed: an object faster than this (m/s) has blown up; lost_depth: one whose centre is this far below the
             table top (m) has sunk through it; lost_radius: one this far from the table centre (m) has left the scene.
+        lift_procedure: how the fingers squeeze and hold, and what a trial inherits. "grip": the touching joints grip
+            with a bounded torque from the squeeze to the verdict (`grip_torque`), and the two settings below make a
+            trial independent of the trials before it. "legacy": the procedure the project had before, exactly, to
+            re-measure old figures: a velocity squeeze of the touching joints at twice the closing speed with
+            `close_force` (it drives joints past their limits), then PD targets 0.05 rad past the squeezed angles for
+            the lift (the grip force falls to zero within the first centimetres of the lift), PyBullet's default pair
+            order and no contact flush; `grip_torque`, `deterministic_pairs` and `flush_contacts` are then ignored.
+        grip_torque: the grip's torque (N m): each touching joint's position target is its limit in the closing
+            direction and its motor force is capped at this, so while the object blocks the finger the joint presses
+            with this torque whatever the contact does, and no joint is driven past a limit. Chosen on the lift test
+            benchmark (BENCHMARKS.md, "Lift test"): 0.5 holds the most candidates; at 2 N m and above the squeeze
+            pushes and ejects objects of `object_mass`, at 0.25 more of them slip.
+        deterministic_pairs: PyBullet solves the overlapping pairs in a sorted order (`deterministicOverlappingPairs`)
+            rather than in the order its broadphase found them, which depends on what ran before.
+        flush_contacts: `restore_state` first empties PyBullet's contact caches (the bodies far apart, one collision
+            pass): the restored world keeps no pairs, contact points or warm-start impulses from the trials since the
+            snapshot. With `deterministic_pairs` a trial is then bit-identical to the same trial in a fresh world;
+            either alone is not enough.
     """
 
     time_step: float = 1.0 / 240.0
@@ -85,6 +104,15 @@ class SimConfig:
     lost_speed: float = 5.0
     lost_depth: float = 0.05
     lost_radius: float = 1.0
+    lift_procedure: str = setting("grip", choices=("grip", "legacy"))
+    grip_torque: float = setting(0.5, gt=0, le=100)
+    deterministic_pairs: bool = True
+    flush_contacts: bool = True
+
+    @property
+    def legacy(self) -> bool:
+        """`lift_procedure` is "legacy": the old squeeze and lift, PyBullet's pair order, no contact flush."""
+        return self.lift_procedure == "legacy"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +162,8 @@ class GraspWorld:
         self.q_target = np.asarray(spec.rest_pose, dtype=float)
         self._closed = False
         self._below: list[set[int]] | None = None
+        self._grip_command: tuple[np.ndarray, np.ndarray] | None = None  # close_hand's grip, kept through the lift
+        self._sorted_pairs = False
 
     # -- object ----------------------------------------------------------------------------------------------------
     def set_object(self, urdf_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -144,6 +174,7 @@ class GraspWorld:
             in x, y (the object's centre of mass is at x = y = 0).
         """
         c, cfg = self.client, self.config
+        self._sort_pairs(False)
         if self.object is not None:
             c.removeBody(self.object)
         self.hand.reset_base((0.0, 0.0, 2.0), (0, 0, 0, 1))  # out of the way while the object settles
@@ -206,6 +237,7 @@ class GraspWorld:
 
     def set_targets(self, base_pos: np.ndarray, base_quat: np.ndarray, q: np.ndarray) -> None:
         """New base pose target (root link, world) and joint targets (clipped into the limits)."""
+        self._grip_command = None
         self.base_target = (np.asarray(base_pos, dtype=float), np.asarray(base_quat, dtype=float))
         self.q_target = np.clip(np.asarray(q, dtype=float), self.spec.lower, self.spec.upper)
         self.hand.set_base_target(self.base_target[0].tolist(), self.base_target[1].tolist())
@@ -248,9 +280,12 @@ class GraspWorld:
 
         Velocity control of the closing joints (thumb `thumb_close_speed`, others `close_speed`) for `close_time` (or
         until all have frozen, `close_until_touch`), each joint freezing once its link (or a link below it) touches the
-        object; then the touching joints are squeezed at twice the speed for `squeeze_time`.
+        object; then, for `squeeze_time`, the touching joints grip (`_grip`: a bounded torque toward closing that
+        `lift` keeps) while the others hold. `lift_procedure` "legacy": the touching joints are squeezed at twice the
+        closing speed instead.
         """
         c, cfg, spec = self.client, self.config, self.spec
+        self._sort_pairs(True)
         closing = np.asarray(closing, dtype=float)
         thumb = set(spec.fingers[0].joints)
         speed = np.array([cfg.thumb_close_speed if j in thumb else cfg.close_speed for j in spec.joint_names])
@@ -270,21 +305,52 @@ class GraspWorld:
                 sent = velocity
             c.stepSimulation()
         touched = np.array([bool(below[k] & self.touching_links()) for k in range(spec.dof)]) | frozen
-        self._drive_joints(np.where(touched, 2.0 * closing * speed, 0.0))
+        if cfg.legacy:
+            self._drive_joints(np.where(touched, 2.0 * closing * speed, 0.0))
+        else:
+            self._grip(closing, touched)
         for _ in range(int(cfg.squeeze_time / cfg.time_step)):
             c.stepSimulation()
         return touched
 
+    def _grip(self, closing: np.ndarray, touched: np.ndarray) -> None:
+        """The grip: each touching closing joint presses toward its limit with at most `grip_torque`; the others hold.
+
+        A position target at the joint's limit in its closing direction, with the motor's force capped at
+        `grip_torque`: while the finger is blocked by the object the motor saturates, so the joint presses with a
+        constant torque that does not fade as the contact or the hand moves, and it is never driven past its limit.
+        Joints that do not touch, or do not close, hold their current angles (PD at `pd.force`).
+        """
+        spec = self.spec
+        closing = np.asarray(closing, dtype=float)
+        press = np.asarray(touched, dtype=bool) & (closing != 0)
+        q = self.hand.joint_positions()
+        target = np.where(press, np.where(closing > 0, spec.upper, spec.lower), np.clip(q, spec.lower, spec.upper))
+        self._grip_command = (target, np.where(press, self.config.grip_torque, spec.pd.force))
+        self.hand.set_joint_targets(*self._grip_command)
+
     def lift(self, closing: np.ndarray, touched: np.ndarray) -> LiftResult:
         """Hold the fingers and lift the hand `lift_height` over `lift_time`; success if the object rose enough.
 
-        The fingers hold by PD on their squeezed angles plus a small bias toward closing on the touching joints; then
-        the object is watched for up to `hold_time` (until it is at rest).
+        The touching joints keep the grip of `close_hand` (or start it, when `lift` is called on its own), the others
+        hold their angles; then the object is watched for up to `hold_time` (until it is at rest). `lift_procedure`
+        "legacy": every joint holds by PD on its squeezed angle plus 0.05 rad toward closing on the touching joints.
         """
+        self._sort_pairs(True)
+        try:
+            return self._lift(closing, touched)
+        finally:
+            self._sort_pairs(False)
+
+    def _lift(self, closing: np.ndarray, touched: np.ndarray) -> LiftResult:
         c, cfg, hand, spec = self.client, self.config, self.hand, self.spec
         z0 = getattr(self, "_z_before_lift", self.object_pose()[0][2])
         q_closed = hand.joint_positions()
-        hand.set_joint_targets(np.clip(q_closed + 0.05 * np.asarray(closing) * touched, spec.lower, spec.upper))
+        if cfg.legacy:
+            hand.set_joint_targets(np.clip(q_closed + 0.05 * np.asarray(closing) * touched, spec.lower, spec.upper))
+        elif self._grip_command is None:  # no close_hand before: grip now
+            self._grip(closing, touched)
+        self._grip_command = None
         start, quat = hand.root_pose()
         steps = int(cfg.lift_time / cfg.time_step)
         check_every = max(1, steps // 20)
@@ -306,6 +372,17 @@ class GraspWorld:
                 break
         rise = float(self.object_pose()[0][2] - z0)
         return LiftResult(bool(rise >= cfg.success_rise), rise, int(np.sum(touched)), q_closed)
+
+    def _sort_pairs(self, on: bool) -> None:
+        """PyBullet's sorted pair order (`deterministicOverlappingPairs`) on for the lift test, off elsewhere.
+
+        Only the lift test (close_hand through lift) runs with it, with `deterministic_pairs`: the env's reaching
+        steps keep PyBullet's default order, and with it the trajectories they had.
+        """
+        on = bool(on and self.config.deterministic_pairs and not self.config.legacy)
+        if on != self._sorted_pairs:
+            self.client.setPhysicsEngineParameter(deterministicOverlappingPairs=int(on))
+            self._sorted_pairs = on
 
     def _drive_joints(self, velocity: np.ndarray) -> None:
         """Velocity control of the actuated joints (coupled joints follow at their ratio)."""
@@ -346,11 +423,25 @@ class GraspWorld:
         return WorldState(self.client.saveState(), self.base_target, self.q_target.copy(), self.object)
 
     def restore_state(self, state: WorldState) -> None:
-        """Go back to a snapshot taken by `save_state` (and re-apply its targets)."""
+        """Go back to a snapshot taken by `save_state` (and re-apply its targets), first emptying PyBullet's contact
+        caches with `flush_contacts`, so that what ran since the snapshot leaves nothing behind."""
         if state.object != self.object:
             raise ValueError("this snapshot was taken with another object loaded; restore it before set_object()")
+        self._sort_pairs(False)
+        if not self.config.legacy and self.config.flush_contacts:
+            self._flush_contacts()
         self.client.restoreState(stateId=state.state_id)
         self.set_targets(*state.base_target, state.q_target)
+
+    def _flush_contacts(self) -> None:
+        """Empty PyBullet's contact caches: the object and the hand far apart (from each other and the table), then
+        one collision pass drops their pairs, with the pairs' contact points and warm-start impulses (restoreState
+        alone keeps the pairs and contact algorithms of whatever ran last; measured: one pass is enough)."""
+        c = self.client
+        if self.object is not None:
+            c.resetBasePositionAndOrientation(self.object, [0.0, 0.0, 50.0], [0.0, 0.0, 0.0, 1.0])
+        self.hand.reset_base((0.0, 0.0, 100.0), (0.0, 0.0, 0.0, 1.0))
+        c.performCollisionDetection()
 
     def close(self) -> None:
         """Disconnect the world's client; safe to call twice."""

@@ -40,7 +40,7 @@ def seed_demos(run, *, progress: bool = False) -> dict:
     store = GraspStore(d.store, run.spec.name)
     rec = RecordConfig(
         grasps_per_object=d.per_object, ibs=cfg.observation.ibs, num_surface_points=cfg.observation.num_surface_points,
-        seed=cfg.seed, demo=DemoConfig(start=d.start),
+        seed=cfg.seed, demo=DemoConfig(start=d.start), sim=cfg.sim,
     )  # fmt: skip
     objects = run.objects.subset([n for n in run.objects.names if n in set(store.done())])
     trajectories, stats = record_demos(run.spec, store, objects, rec, max_episodes=d.episodes, progress=progress)

@@ -12,3 +12,4 @@ workers: 2
 episode_seed: 1
 chunk: 4
 out: benchmarks/results/table1_full.json
+lift_procedure: legacy  # the lift test these records ran (SimConfig.lift_procedure); grip and a new out re-measure
