@@ -54,6 +54,7 @@ def seed_demos(run, *, progress: bool = False) -> dict:
         rec = RecordConfig(
             grasps_per_object=d.per_object, ibs=cfg.observation.ibs,
             num_surface_points=cfg.observation.num_surface_points, seed=cfg.seed + block, demo=DemoConfig(start=d.start),
+            sim=cfg.sim,
         )  # fmt: skip
         want = min(d.block, d.episodes - counters["demo_episodes"])
         trajectories, stats = record_demos(
