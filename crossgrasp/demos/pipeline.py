@@ -20,11 +20,14 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import logging
 import multiprocessing as mp
 import os
 import time
 import zlib
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -36,7 +39,10 @@ from crossgrasp.objects import ObjectSet
 from crossgrasp.provenance import code_version
 from crossgrasp.sim.world import SimConfig
 
-__all__ = ["SynthOptions", "synthesize_object", "synthesize_objects"]
+if TYPE_CHECKING:
+    from crossgrasp.objects import ObjectAsset
+
+__all__ = ["ObjectOptions", "SynthOptions", "run_objects", "synthesize_object", "synthesize_objects"]
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +85,10 @@ class SynthOptions:
     def as_dict(self) -> dict:
         """Plain settings, for the provenance recorded with every object."""
         return dataclasses.asdict(self)
+
+    def object_runner(self, spec: HandSpec, validator, root: str) -> Callable[[ObjectAsset], ObjectGrasps | None]:
+        """What a worker runs per object: `synthesize_object` with a synthesiser of `spec` and `validator`."""
+        return functools.partial(synthesize_object, GraspSynthesizer(spec, self.synth), validator, opts=self)
 
 
 def _object_seed(seed: int, name: str, round_: int) -> int:
@@ -153,8 +163,19 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+class ObjectOptions(Protocol):
+    """What `run_objects` needs of a run's options (`SynthOptions`, `crossgrasp.demos.map_pipeline.MapOptions`)."""
+
+    sim: SimConfig
+    min_q1: float
+
+    def object_runner(self, spec: HandSpec, validator, root: str) -> Callable[[ObjectAsset], ObjectGrasps | None]:
+        """Build, in a worker, the per-object function (None from it: the object is left out, no file written)."""
+        ...
+
+
 def _worker_init(
-    hand: str | HandSpec, opts: SynthOptions, objects: ObjectSet, root: str, threads: int, parent: int | None = None
+    hand: str | HandSpec, opts: ObjectOptions, objects: ObjectSet, root: str, threads: int, parent: int | None = None
 ) -> None:
     import torch
 
@@ -164,18 +185,20 @@ def _worker_init(
         _exit_with_parent(parent)
     torch.set_num_threads(threads)
     spec = hand if isinstance(hand, HandSpec) else load_hand(hand)
+    validator = GraspValidator(spec, opts.sim, min_q1=opts.min_q1)
     _WORKER.update(
-        synth=GraspSynthesizer(spec, opts.synth),
-        validator=GraspValidator(spec, opts.sim, min_q1=opts.min_q1),
-        opts=opts,
+        run=opts.object_runner(spec, validator, root),
+        validator=validator,
         objects=objects,
         store=GraspStore(root, spec.name),
     )
 
 
-def _worker_run(name: str) -> tuple[str, int, dict]:
+def _worker_run(name: str) -> tuple[str, int | None, dict]:
     w = _WORKER
-    grasps = synthesize_object(w["synth"], w["validator"], w["objects"].get(name), w["opts"])
+    grasps = w["run"](w["objects"].get(name))
+    if grasps is None:
+        return name, None, {}
     w["store"].save(name, grasps)
     return name, len(grasps), grasps.meta
 
@@ -201,25 +224,56 @@ def synthesize_objects(
         progress: a progress bar with kept grasps and the rate.
         threads_per_worker: torch threads per worker.
     """
-    opts = opts or SynthOptions()
+    return run_objects(
+        spec, objects, store, opts or SynthOptions(), workers=workers, progress=progress,
+        threads_per_worker=threads_per_worker, desc="synth",
+    )  # fmt: skip
+
+
+def run_objects(
+    spec: HandSpec,
+    objects: ObjectSet,
+    store: GraspStore,
+    opts: ObjectOptions,
+    *,
+    names: list[str] | None = None,
+    workers: int = 1,
+    progress: bool = False,
+    threads_per_worker: int = 1,
+    desc: str = "synth",
+) -> dict:
+    """Run `opts.object_runner` on every object of `names` (default: all of `objects`) the store does not hold yet.
+
+    The loop of `synthesize_objects` and of `crossgrasp.demos.map_pipeline.map_objects`: one or more worker
+    processes, each finished object written atomically to the store. Returns this run's summary: objects_done,
+    grasps, proposed, validated, skipped (already in the store), left_out (the runner wrote no file), seconds,
+    grasps_per_minute, kept_per_validated.
+    """
     if spec.name != store.hand:
         raise ValueError(f"the store is for hand {store.hand!r}, not {spec.name!r}")
     store.scan(repair=True)
     done = set(store.done())
-    todo = [n for n in objects.names if n not in done]
+    names = list(objects.names) if names is None else list(names)
+    todo = [n for n in names if n not in done]
     start = time.perf_counter()
-    stats = {"objects_done": 0, "grasps": 0, "proposed": 0, "validated": 0, "skipped": len(objects.names) - len(todo)}
+    stats = {
+        "objects_done": 0, "grasps": 0, "proposed": 0, "validated": 0, "skipped": len(names) - len(todo),
+        "left_out": 0,
+    }  # fmt: skip
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc=f"synth {spec.name}", unit="obj")
+        bar = tqdm(total=len(todo), desc=f"{desc} {spec.name}", unit="obj")
 
-    def record(name: str, n: int, meta: dict) -> None:
-        stats["objects_done"] += 1
-        stats["grasps"] += n
-        stats["proposed"] += meta["proposed"]
-        stats["validated"] += meta["validated"]
+    def record(name: str, n: int | None, meta: dict) -> None:
+        if n is None:
+            stats["left_out"] += 1
+        else:
+            stats["objects_done"] += 1
+            stats["grasps"] += n
+            stats["proposed"] += meta["proposed"]
+            stats["validated"] += meta["validated"]
         if bar is not None:
             rate = 60.0 * stats["grasps"] / max(time.perf_counter() - start, 1e-9)
             bar.set_postfix(grasps=stats["grasps"], per_min=f"{rate:.0f}", last=f"{name}:{n}")

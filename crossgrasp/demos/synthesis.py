@@ -192,6 +192,12 @@ class GraspSynthesizer:
         self._closing = kin.closing_directions(kin.rest_pose())
         self._range = kin.upper - kin.lower
 
+    @property
+    def finger_candidates(self) -> torch.Tensor:
+        """(K, M) per finger the surface point indices of its Q1 contact candidates, padded with -1 (the points
+        E_contact and the filter's per-finger contact distance take the nearest of)."""
+        return self._cand
+
     # -- helpers -------------------------------------------------------------------------------------------------
     def _posed_points(self, T: torch.Tensor, normals: bool = False):
         """(B, L, 4, 4) link poses (hand frame) -> (B, N, 3) surface points (hand frame), in kin's surface order."""
@@ -246,7 +252,7 @@ class GraspSynthesizer:
         """
         import time
 
-        cfg, kin, K = self.cfg, self.kin, self.spec.num_fingers
+        cfg, kin = self.cfg, self.kin
         start = time.perf_counter()
         mesh = asset.mesh
         if object_pose is None:
@@ -289,17 +295,53 @@ class GraspSynthesizer:
         T_np, q_np = T.double().numpy(), q.double().numpy()
         contact, depth = self._exact_check(T_np, q_np, query, R_obj, pos_obj)
         self_col = parts["self"].double().numpy()
-        in_contact = contact <= cfg.contact_tolerance
-        passed = (
-            (in_contact.sum(1) >= min(cfg.min_contact_fingers, K))
-            & (depth <= cfg.max_penetration)
-            & (self_col <= cfg.max_self_collision)
-            & (parts["table"].double().numpy() <= 1e-9)
-        )
+        passed = self.passes(contact, depth, self_col, parts["table"].double().numpy())
         terms = {k: v.double().numpy() for k, v in parts.items()}
         return Candidates(
             T_np, q_np, energy.double().numpy(), contact, depth, self_col, passed, time.perf_counter() - start, terms
         )
+
+    def passes(
+        self, contact: np.ndarray, depth: np.ndarray, self_collision: np.ndarray, table: np.ndarray
+    ) -> np.ndarray:
+        """The geometric filter: (B,) bool from (B, K) finger contact distances, (B,) deepest penetration, (B,) L_self
+        and (B,) the table term (summed depth of hand points below `table_clearance`)."""
+        cfg = self.cfg
+        in_contact = np.asarray(contact) <= cfg.contact_tolerance
+        return (
+            (in_contact.sum(1) >= min(cfg.min_contact_fingers, self.spec.num_fingers))
+            & (np.asarray(depth) <= cfg.max_penetration)
+            & (np.asarray(self_collision) <= cfg.max_self_collision)
+            & (np.asarray(table) <= 1e-9)
+        )
+
+    def geometric_check(
+        self, hand_pose: np.ndarray, q: np.ndarray, query, object_pose: tuple[np.ndarray, np.ndarray]
+    ) -> dict[str, np.ndarray]:
+        """The filter `run` applies, for grasps made elsewhere (e.g. mapped from another hand).
+
+        Args:
+            hand_pose: (B, 4, 4) hand frame poses in the world; q: (B, C) joints.
+            query: the object's `MeshQuery`; object_pose: its pose in the world (position, quaternion x y z w).
+
+        Returns:
+            ``contact`` (B, K), ``penetration`` (B,), ``self_collision`` (B,), ``table`` (B,) and ``passed`` (B,).
+        """
+        kin = self.kin
+        T = np.asarray(hand_pose, dtype=np.float64).reshape(-1, 4, 4)
+        q = np.asarray(q, dtype=np.float64).reshape(len(T), self.spec.dof)
+        pos_obj = np.asarray(object_pose[0], dtype=np.float64)
+        R_obj = quat_to_matrix(np.asarray(object_pose[1], dtype=np.float64))
+        contact, depth = self._exact_check(T, q, query, R_obj, pos_obj)
+        with torch.no_grad():
+            qt = torch.as_tensor(q, dtype=kin.lower.dtype)
+            links = kin.link_poses(qt)
+            self_col = kin.self_collision(qt, link_poses=links).double().numpy()
+            p_hand = self._posed_points(links).double().numpy()
+        z = np.einsum("bj,bnj->bn", T[:, 2, :3], p_hand) + T[:, 2, None, 3]
+        table = np.maximum(self.cfg.table_clearance - z, 0.0).sum(1)
+        passed = self.passes(contact, depth, self_col, table)
+        return {"contact": contact, "penetration": depth, "self_collision": self_col, "table": table, "passed": passed}
 
     def _energy(self, T0, t, w, u, sdf, Ro, po, cand, cand_valid, *, self_term: bool):
         cfg, kin = self.cfg, self.kin
