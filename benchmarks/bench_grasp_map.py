@@ -12,16 +12,18 @@ Reported per run: kept grasps, validated candidates, kept / validated, grasps pe
 >= 3 kept grasps, the time split (IK or optimisation / settling + lift tests), and for mapping the IK residual of
 the kept grasps (mean key point distance to Shadow's, mm).
 
-    python benchmarks/bench_grasp_map.py --hands allegro schunk_svh --objects 12 [--json]
+    python benchmarks/bench_grasp_map.py --hands allegro schunk_svh --objects 12 --out benchmarks/results/grasp_map.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from common import machine_info, report
@@ -49,15 +51,20 @@ COLS = [
     ("per_minute", "grasps/min/worker", "{:.1f}"),
 ]
 
+ROOT = Path(__file__).resolve().parent.parent
+SOURCE_ROOT = ROOT / "data" / "grasps"  # the committed Shadow store
+
 #: objects the mapping's defaults were chosen on (source_joints, weights, starts): left out of the benchmark
 TUNED_ON = ("blob_012", "blob_060", "blob_072", "blob_096", "blob_108", "blob_120")
 
 
 def benchmark_objects(n: int) -> list[str]:
     """`n` objects spread evenly over Shadow's recipe's objects that the Shadow store has grasps of."""
-    shadow = GraspStore("data/grasps", "shadow")
+    shadow = GraspStore(SOURCE_ROOT, "shadow")
     names = [x for x in recipe_objects(load_synth_recipe(hand="shadow")).names if x not in TUNED_ON]
     have = source_objects(shadow, names)
+    if not have:
+        raise SystemExit(f"no Shadow grasps under {SOURCE_ROOT / 'shadow'}")
     step = max(len(have) // n, 1)
     return have[::step][:n]
 
@@ -103,7 +110,7 @@ def run(hand: str, names: list[str], methods: list[str]) -> list[dict]:
             store = GraspStore(tmp, spec.name)
             if method == "mapping":
                 recipe = load_map_recipe(hand=hand)
-                opts = MapOptions(recipe.options, recipe.map, "data/grasps")
+                opts = MapOptions(recipe.options, recipe.map, str(SOURCE_ROOT))
                 t0 = time.perf_counter()
                 stats = map_objects(spec, objects, store, opts, workers=1)
             else:
@@ -121,7 +128,8 @@ def main() -> None:
     ap.add_argument("--hands", nargs="+", default=["allegro", "schunk_svh"])
     ap.add_argument("--objects", type=int, default=12)
     ap.add_argument("--methods", nargs="+", default=["mapping", "synthesis"], choices=["mapping", "synthesis"])
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON instead of a table")
+    ap.add_argument("--out", default=None, help="also write the results as JSON to this file")
     args = ap.parse_args()
     import torch
 
@@ -132,6 +140,8 @@ def main() -> None:
     meta = machine_info(
         objects=names, code=code_version(), load_average_start=start_load, load_average_end=os.getloadavg()
     )
+    if args.out:
+        Path(args.out).write_text(json.dumps({"meta": meta, "grasp_map": rows}, indent=2) + "\n")
     report(meta, "grasp_map", rows, COLS, args.json)
 
 

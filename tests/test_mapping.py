@@ -14,7 +14,7 @@ from crossgrasp.demos.key_point_ik import fit_key_points, fit_rigid
 from crossgrasp.demos.map_pipeline import MapOptions, map_objects, validation_order
 from crossgrasp.demos.mapping import START_KINDS, GraspMapper, MapConfig, finger_pairs
 from crossgrasp.demos.pipeline import SynthOptions
-from crossgrasp.demos.recipe import load_map_recipe, load_synth_recipe
+from crossgrasp.demos.recipe import load_map_recipe, load_synth_recipe, map_store, synth_job
 from crossgrasp.demos.store import GraspStore
 from crossgrasp.demos.synthesis import SynthConfig, rotvec_matrix
 from crossgrasp.hands import HandKinematics, KeyPointJacobian, load_hand
@@ -159,3 +159,26 @@ def test_map_recipes_load_for_every_hand_and_refuse_bad_values():
             load_map_recipe(hand="allegro", overrides=[override])
     with pytest.raises(ConfigError, match="not a mapping recipe"):
         load_map_recipe("synth/default")
+    with pytest.raises(ConfigError, match=r"map\.w_pen: -1 is out of range"):
+        map_store(hand="allegro", overrides=["map.w_pen=-1"])  # refused before any work
+
+
+def test_map_store_runs_a_mapping_recipe_through_the_synthesis_job(monkeypatch, tmp_path):
+    """`map_store` (what a CLI verb calls) and a plain `synth_job` of a mapping recipe both run `map_objects` with
+    the recipe's options, its store under ``out`` and its source store root (``out`` when not given)."""
+    import crossgrasp.demos.map_pipeline as mp
+
+    calls = []
+
+    def fake(spec, objects, store, opts, *, workers, progress):
+        calls.append((spec.name, len(objects), store.folder, opts, workers))
+        return {"objects_done": 0}
+
+    monkeypatch.setattr(mp, "map_objects", fake)
+    out = map_store(hand="schunk_svh", overrides=[f"out={tmp_path}", "objects.limit=3", "workers=1"])
+    assert out["store"]["objects"] == 0
+    ((hand, n, folder, opts, workers),) = calls
+    assert hand == "schunk_svh" and n == 3 and folder == tmp_path / "schunk_svh" and workers == 1
+    assert opts.source_root == str(tmp_path) and opts.map.source == "shadow" and opts.select.grasps_per_object == 10
+    synth_job(load_map_recipe(hand="mano", overrides=[f"out={tmp_path}", "map.source_root=data/grasps"])).run()
+    assert calls[-1][0] == "mano" and calls[-1][3].source_root == "data/grasps"

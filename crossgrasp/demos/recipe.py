@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from crossgrasp.config import ConfigError, load_config, recipe_path, setting
-from crossgrasp.demos.mapping import MapConfig
+from crossgrasp.demos.mapping import MapConfig, finger_pairs
 from crossgrasp.demos.pipeline import SynthOptions, synthesize_objects
 from crossgrasp.demos.store import GraspStore
 from crossgrasp.demos.synthesis import SynthConfig
@@ -135,7 +135,6 @@ def load_synth_recipe(
 
 def _check_map(cfg: SynthRecipeConfig, file: Path, overrides) -> None:
     """The map section against the two hands (the finger correspondence), before any work starts."""
-    from crossgrasp.demos.mapping import finger_pairs
     from crossgrasp.hands import load_hand
 
     where = f"{file}: " + (f"with the overrides {' '.join(overrides)}: " if overrides else "")
