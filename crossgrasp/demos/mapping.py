@@ -63,6 +63,7 @@ from crossgrasp.demos.sdf import ObjectSDF
 from crossgrasp.demos.synthesis import Candidates, GraspSynthesizer, SynthConfig, rotvec_matrix
 from crossgrasp.geometry.rotations import quat_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec, KeyPointJacobian
+from crossgrasp.hands.registry import REFERENCE_HAND
 
 __all__ = ["START_KINDS", "GraspMapper", "IKResult", "MapConfig", "MappedCandidates", "finger_pairs"]
 
@@ -255,7 +256,7 @@ class GraspMapper:
         for i, name in enumerate(self.target.joint_names):
             if same:
                 A[i, src.full_joint_names.index(name)], mask[i] = 1.0, True
-            elif self.source.name == "shadow" and name in self.target.shadow_joint_map:
+            elif self.source.name == REFERENCE_HAND and name in self.target.shadow_joint_map:
                 m = self.target.shadow_joint_map[name]
                 if m.shadow in src.full_joint_names:
                     A[i, src.full_joint_names.index(m.shadow)], b[i], mask[i] = m.scale, m.offset, True
