@@ -21,6 +21,11 @@ def add_parser(verbs) -> None:
     sy.add_argument("--limit", type=at_least(0), default=None, help="the recipe's objects.limit: the first N objects")
     sy.add_argument("--workers", type=at_least(1), default=None, help="the recipe's workers: worker processes")
     sy.add_argument("--out", default=None, help="the recipe's out: the store's root folder")
+    sy.add_argument(
+        "--revalidate",
+        action="store_true",
+        help="re-run the recipe's lift test on the grasps the store holds, keeping those that pass (resumable)",
+    )
     sy.add_argument("--no-progress", action="store_true", help="no progress bar")
     overrides_argument(sy, "select.grasps_per_object=5 synth.steps=200")
     sy.set_defaults(handler=run)
@@ -33,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
     overrides = [f"{k}={v}" for k, v in options.items() if v is not None] + list(args.overrides)
     recipe = load_synth_recipe(args.recipe, hand=args.hand, overrides=overrides)
     job = synth_job(recipe)
+    if args.revalidate:
+        return _revalidate(job, recipe, progress=not args.no_progress)
     print(
         f"synth {job.spec.name} on {recipe.objects} ({len(job.objects)} objects, {len(job.store.done())} already in "
         f"{job.store.folder}); recipe {recipe.path}, {recipe.workers} worker(s)"
@@ -43,4 +50,17 @@ def run(args: argparse.Namespace) -> int:
         f"({stats['proposed']} proposed) in {stats['seconds']:.0f} s = {stats['grasps_per_minute']:.0f} grasps/min"
     )
     print(json.dumps(stats["store"], indent=2))
+    return 0
+
+
+def _revalidate(job, recipe, *, progress: bool) -> int:
+    from crossgrasp.demos.revalidate import revalidate_store
+
+    opts = recipe.options
+    print(f"revalidate {job.spec.name} in {job.store.folder} with lift_procedure={opts.sim.lift_procedure}")
+    stats = revalidate_store(job.spec, job.store, job.objects, sim=opts.sim, min_q1=opts.min_q1, progress=progress)
+    missing = stats.pop("missing")
+    print(json.dumps(stats, indent=2))
+    if missing:
+        print(f"{len(missing)} stored objects are not in the recipe's objects and were left as they are")
     return 0

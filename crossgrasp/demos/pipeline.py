@@ -62,6 +62,8 @@ class SynthOptions:
             early spends the time on objects that yield.
         geometric_filter: validate only candidates that pass the synthesiser's geometric filter.
         min_q1: Q1 threshold for keeping a grasp (paper: 0.04).
+        repeats: lift test trials per candidate (None: the validator's default, 1 with the grip procedure, whose
+            trials are bit-identical, 2 with "legacy").
         seed: the run's seed; each object's batches are seeded from it and the object's name.
         sim: physics and lift-test settings.
     """
@@ -74,6 +76,7 @@ class SynthOptions:
     give_up_after: int | None = 12
     geometric_filter: bool = True
     min_q1: float = 0.04
+    repeats: int | None = None
     seed: int = 0
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
 
@@ -185,7 +188,7 @@ def _worker_init(
         _exit_with_parent(parent)
     torch.set_num_threads(threads)
     spec = hand if isinstance(hand, HandSpec) else load_hand(hand)
-    validator = GraspValidator(spec, opts.sim, min_q1=opts.min_q1)
+    validator = GraspValidator(spec, opts.sim, min_q1=opts.min_q1, repeats=opts.repeats)
     _WORKER.update(
         run=opts.object_runner(spec, validator, root),
         validator=validator,

@@ -69,6 +69,7 @@ class SelectSettings:
     give_up_after: int | None = setting(12, ge=1)
     geometric_filter: bool = True
     min_q1: float = setting(0.04, ge=0)
+    repeats: int | None = setting(None, ge=1)
 
 
 @dataclasses.dataclass(frozen=True)

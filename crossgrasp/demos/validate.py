@@ -66,6 +66,8 @@ class GraspValidator:
         contact_points: the surface sample whose contact candidates Q1 uses; GraspEnv's default, so the numbers match
             the env's.
         repeats: trials per grasp; it is kept only if every one succeeds with Q1 >= `min_q1` (a failure stops early).
+            None: 1 with the grip procedure, whose trials are bit-identical (a second trial can only repeat the
+            first: 239 of 239 candidates gave the same verdict 3 times, BENCHMARKS.md "Lift test"), 2 with "legacy".
     """
 
     def __init__(
@@ -75,8 +77,10 @@ class GraspValidator:
         *,
         min_q1: float = 0.04,
         contact_points: int = EnvConfig.contact_points,
-        repeats: int = 2,
+        repeats: int | None = None,
     ) -> None:
+        if repeats is None:
+            repeats = 1 if (sim or SimConfig()).lift_procedure == "grip" else 2
         if int(repeats) < 1:
             raise ValueError(f"repeats must be >= 1, got {repeats}")
         self.spec, self.min_q1, self.repeats = spec, float(min_q1), int(repeats)
