@@ -13,6 +13,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 
 import numpy as np
@@ -28,7 +29,8 @@ __all__ = ["revalidate_object", "revalidate_store"]
 
 
 def _settings(sim: SimConfig, min_q1: float) -> dict:
-    return {"sim": dataclasses.asdict(sim), "min_q1": float(min_q1)}
+    """The settings as the store's JSON meta holds them (tuples become lists), so that they compare equal."""
+    return json.loads(json.dumps({"sim": dataclasses.asdict(sim), "min_q1": float(min_q1)}))
 
 
 def revalidate_object(validator: GraspValidator, asset, grasps: ObjectGrasps, settings: dict) -> ObjectGrasps:
@@ -91,7 +93,7 @@ def revalidate_store(
     missing = [n for n in stored if n not in names]
     todo, skipped = [], 0
     for name in (n for n in stored if n in names):
-        if store.load(name).meta.get("revalidated", {}).get("sim") == settings["sim"]:
+        if store.load(name).meta.get("revalidated", {}).get("sim") == settings["sim"]:  # this lift test did it
             skipped += 1
         else:
             todo.append(name)
