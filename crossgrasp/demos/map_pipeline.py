@@ -75,6 +75,11 @@ class MapOptions:
         """The Q1 threshold for keeping a grasp."""
         return self.select.min_q1
 
+    @property
+    def repeats(self) -> int | None:
+        """Lift test trials per candidate (None: the validator's default)."""
+        return self.select.repeats
+
     def source_store(self) -> GraspStore:
         """The store of the source hand's grasps."""
         return GraspStore(self.source_root, self.map.source)

@@ -171,6 +171,7 @@ class ObjectOptions(Protocol):
 
     sim: SimConfig
     min_q1: float
+    repeats: int | None
 
     def object_runner(self, spec: HandSpec, validator, root: str) -> Callable[[ObjectAsset], ObjectGrasps | None]:
         """Build, in a worker, the per-object function (None from it: the object is left out, no file written)."""
