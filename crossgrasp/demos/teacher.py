@@ -1,0 +1,443 @@
+"""A closed-loop privileged teacher: from any state of GraspEnv, the step that reaches, closes on and stops at a stored grasp.
+
+The open-loop `DemoPlanner` plans a whole demonstration once, from the start, and plays it back: it never looks at
+where the object went. The teacher decides every step from the env's privileged state (`TeacherState`: the object's
+pose, the hand's base and joint targets, the measured joints) and one object's stored grasps (`ObjectGrasps`: hand
+poses in the object's frame, joints), so it labels any state, its own or another policy's:
+
+1. **re-target**: the chosen grasp is placed on the object where it is now, G = T_object @ hand_in_object, every step;
+   its pre-grasp P is G backed off along the approach (the palm normal, the grasp frame's z): `pregrasp_distance`, or,
+   given the object's mesh, the least distance from there (up to `max_pregrasp_distance`) at which the open hand
+   clears the object by `pregrasp_clearance`;
+2. **reach** (off the approach line): the palm centre swings around the object's centre toward P's on a sphere (its
+   direction along the great circle, its distance linearly; a palm closer to the object than P first backs away
+   radially), the orientation turns toward G's, and the joints open to the grasp's open pose (the grasp's joints
+   backed off `open_amount` against their closing directions), all in the same fraction of what is left, so that they
+   arrive together;
+3. **approach** (on the line: lateral offset <= `line_tolerance`, angle <= `angle_tolerance`): straight along the
+   approach axis, the hand open, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the
+   lateral offset and the angle on the way. When the object has moved more than `push_tolerance` since the approach
+   began, the hand backs off to the pre-grasp and re-selects (at most `max_retries` times);
+4. **close** (at the grasp within `arrive_tolerance` / `arrive_angle`): the joints go to the grasp's (within the joint and
+   key point bounds) while the base holds the grasp pose of the moment the closing began (following the object
+   there would chase what the closing fingers push; a palm knocked more than `hold_distance` off the grasp starts
+   over); once the joint targets are there and the measured
+   joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1. When the env refuses
+   the stop (too few components in contact) the fingers squeeze on along their closing directions, stop still 1.
+
+Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
+action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]
+(`crossgrasp.layout.ActionLayout`). The grasp is chosen among the object's stored grasps as the one reachable soonest
+from the current state (estimated steps of the reach; grasps whose hand would go below the table where the object
+now lies are skipped), at `reset`, after a retreat, and whenever the current one becomes unreachable.
+
+Example:
+    >>> from crossgrasp.hands import load_hand
+    >>> teacher = GraspTeacher(load_hand("allegro"))
+    >>> teacher.cfg.pregrasp_distance
+    0.06
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import torch
+
+from crossgrasp.config import setting
+from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
+from crossgrasp.hands import HandKinematics, HandSpec
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
+
+__all__ = ["PHASES", "GraspTeacher", "TeacherAction", "TeacherConfig", "TeacherState"]
+
+PHASES = ("reach", "approach", "retreat", "close", "stop")
+
+
+@dataclasses.dataclass(frozen=True)
+class TeacherConfig:
+    """The teacher's settings (m, rad; per-step bounds are `ActionLayout`'s, used at `margin` x each).
+
+    Attributes:
+        pregrasp_distance: the pre-grasp is the grasp backed off this far along its approach (at least).
+        pregrasp_clearance, max_pregrasp_distance: with the object's mesh given to `reset`, each grasp's pre-grasp is
+            backed off farther (1 cm at a time, at most `max_pregrasp_distance`) until the open hand's surface points
+            clear the object by `pregrasp_clearance`.
+        slow_distance, slow_speed: over the last `slow_distance` of the approach the hand moves at `slow_speed` x the
+            translation bound.
+        open_amount: the approach's open hand: each closing joint backed off this much from the grasp's.
+        line_tolerance, angle_tolerance: the palm is on the approach line within this lateral offset and angle.
+        arrive_tolerance, arrive_angle: the hand is at the grasp within these.
+        track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
+        settle_steps: at most this many steps waiting at the grasp for the joints to track.
+        push_tolerance: the object moving this far during the approach (before the closing) sends the hand back to
+            the pre-grasp.
+        hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
+            farther than this from it (then it starts over).
+        max_retries: at most this many such retreats per episode.
+        swing_clearance, swing_arc: the reach keeps the palm up to `swing_clearance` farther from the object's centre
+            than the pre-grasp while the direction or the orientation is more than `swing_arc` (rad) from the
+            pre-grasp's (in proportion below that), so that the open fingers clear the object as the hand swings.
+        squeeze_step: after a refused stop, the joint targets move this much per step along the closing directions.
+        switch_ratio: re-selecting takes another grasp only if its cost is below this share of the current one's.
+        table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
+        margin: the share of each per-step bound the teacher uses.
+    """
+
+    pregrasp_distance: float = setting(0.06, gt=0)
+    pregrasp_clearance: float = setting(0.03, ge=0)
+    max_pregrasp_distance: float = setting(0.12, gt=0)
+    slow_distance: float = setting(0.02, ge=0)
+    slow_speed: float = setting(0.6, gt=0, le=1)
+    open_amount: float = setting(0.4, ge=0)
+    line_tolerance: float = setting(0.01, gt=0)
+    angle_tolerance: float = setting(0.15, gt=0)
+    arrive_tolerance: float = setting(0.003, gt=0)
+    arrive_angle: float = setting(0.05, gt=0)
+    track_tolerance: float = setting(0.05, gt=0)
+    settle_steps: int = setting(8, ge=0)
+    push_tolerance: float = setting(0.015, gt=0)
+    hold_distance: float = setting(0.02, gt=0)
+    close_fraction: float = setting(1.0, ge=0, le=1)
+    swing_clearance: float = setting(0.05, ge=0)
+    swing_arc: float = setting(0.6, gt=0)
+    max_retries: int = setting(2, ge=0)
+    squeeze_step: float = setting(0.01, ge=0)
+    switch_ratio: float = setting(0.7, gt=0, le=1)
+    table_clearance: float = setting(0.005, ge=0)
+    margin: float = setting(0.9, gt=0, le=1)
+
+
+@dataclasses.dataclass
+class TeacherState:
+    """The privileged state the teacher acts on (world frame).
+
+    Attributes:
+        object_pose: (4, 4) the object's pose.
+        root_target: (4, 4) the hand's root link target (the env's actions move it).
+        q_target: (C,) joint targets; q: (C,) measured joints.
+    """
+
+    object_pose: np.ndarray
+    root_target: np.ndarray
+    q_target: np.ndarray
+    q: np.ndarray
+
+    @classmethod
+    def from_env(cls, env) -> TeacherState:
+        """The state of a `GraspEnv` (or a `TransformedEnv` over one)."""
+        world = getattr(env, "base_env", env).world
+        obj_pos, obj_quat = world.object_pose()
+        pos, quat = world.base_target
+        return cls(_pose(quat_to_matrix(obj_quat), obj_pos), _pose(quat_to_matrix(quat), pos),
+                   np.array(world.q_target, dtype=np.float64), np.asarray(world.hand.joint_positions(), np.float64))  # fmt: skip
+
+
+@dataclasses.dataclass
+class TeacherAction:
+    """One step: the env's action (C + 7,), the policy-side action (6K + 7,), the phase and the grasp's index."""
+
+    env_action: np.ndarray
+    policy_action: np.ndarray
+    phase: str
+    grasp: int
+
+
+def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def _angle(R: np.ndarray) -> float:
+    return math.acos(float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def _log(R: np.ndarray) -> np.ndarray:
+    return quat_to_rotvec(matrix_to_quat(R))
+
+
+def _slerp_dir(u0: np.ndarray, u1: np.ndarray, f: float) -> np.ndarray:
+    """The unit vector a share f of the way from u0 to u1 along their great circle."""
+    arc = math.acos(float(np.clip(u0 @ u1, -1.0, 1.0)))
+    if arc < 1e-9:
+        return u1.copy()
+    axis = np.cross(u0, u1)
+    n = np.linalg.norm(axis)
+    if n < 1e-9:  # opposite: any perpendicular axis
+        axis = np.cross(u0, [1.0, 0.0, 0.0] if abs(u0[0]) < 0.9 else [0.0, 1.0, 0.0])
+        n = np.linalg.norm(axis)
+    return rotvec_to_matrix(f * arc * axis / n) @ u0
+
+
+class GraspTeacher:
+    """The closed-loop teacher of one hand (see the module docstring).
+
+    Args:
+        spec: the hand.
+        config: the teacher's settings.
+        layout: the action bounds (the env's and the policy's).
+        kin: the hand's kinematics (default: built here, 256 surface points).
+    """
+
+    def __init__(
+        self,
+        spec: HandSpec,
+        config: TeacherConfig | None = None,
+        *,
+        layout: ActionLayout = ACTION_LAYOUT,
+        kin: HandKinematics | None = None,
+    ) -> None:
+        self.spec, self.cfg, self.layout = spec, config or TeacherConfig(), layout
+        self.kin = kin or HandKinematics(spec, num_surface_points=256, dtype=torch.float64)
+        with torch.no_grad():
+            self.closing = self.kin.closing_directions(self.kin.rest_pose()).double().numpy()
+        self.lower, self.upper = self.kin.lower.double().numpy(), self.kin.upper.double().numpy()
+        self.palm = self.kin.palm_centre.double().numpy()
+        self.root_in_hand = self.kin.root_in_hand.double().numpy()
+        self.hand_in_root = np.linalg.inv(self.root_in_hand)
+        self.grasps = None
+        self.index = -1
+        self._reset_memory()
+
+    # -- episode memory --------------------------------------------------------------------------------------------
+    def _reset_memory(self) -> None:
+        self.retreating = False
+        self.retries = 0
+        self.approach_start: np.ndarray | None = None
+        self.waited = 0
+        self.stops_sent = 0
+        self.closing_started = False
+        self.hold: np.ndarray | None = None
+
+    def reset(self, grasps, state: TeacherState, query=None) -> int:
+        """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints)); returns the
+        chosen grasp's index. `query`: the object's `MeshQuery` (object frame), for pre-grasps that clear it."""
+        poses, q = (grasps.hand_pose, grasps.q) if hasattr(grasps, "hand_pose") else grasps
+        poses, q = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4), np.asarray(q, dtype=np.float64)
+        if len(q) == 0:
+            raise ValueError("GraspTeacher.reset: the object has no stored grasps to reach")
+        q = np.clip(q.reshape(len(poses), -1), self.lower, self.upper)
+        with torch.no_grad():
+            points = self.kin.surface_points(torch.as_tensor(q)).numpy()  # (N, P, 3), hand frame
+        q_open = np.clip(q - self.cfg.open_amount * self.closing, self.lower, self.upper)
+        self.grasps = (poses, q, points, q_open)
+        self.backoff = self._backoff(poses, q_open, query)
+        self._reset_memory()
+        self.index = -1
+        self.index = self.select(state)
+        return self.index
+
+    def _backoff(self, poses: np.ndarray, q_open: np.ndarray, query) -> np.ndarray:
+        """(N,) each grasp's pre-grasp distance (see `TeacherConfig.pregrasp_clearance`)."""
+        cfg = self.cfg
+        out = np.full(len(poses), cfg.pregrasp_distance)
+        if query is None:
+            return out
+        with torch.no_grad():
+            points = self.kin.surface_points(torch.as_tensor(q_open)).numpy()  # hand frame
+        for i, G in enumerate(poses):  # object frame
+            d = cfg.pregrasp_distance
+            while d < cfg.max_pregrasp_distance:
+                world = points[i] @ G[:3, :3].T + (G[:3, 3] - d * G[:3, 2])
+                if query.signed_distance(world).min() >= cfg.pregrasp_clearance:
+                    break
+                d += 0.01
+            out[i] = min(d, cfg.max_pregrasp_distance)
+        return out
+
+    # -- geometry ----------------------------------------------------------------------------------------------------
+    def grasp_pose(self, state: TeacherState, i: int | None = None) -> np.ndarray:
+        """(4, 4) grasp i's hand frame pose where the object is now (default: the chosen grasp)."""
+        return state.object_pose @ self.grasps[0][self.index if i is None else i]
+
+    def hand_pose(self, state: TeacherState) -> np.ndarray:
+        """(4, 4) the hand frame's target pose."""
+        return state.root_target @ self.hand_in_root
+
+    def _palm(self, T: np.ndarray) -> np.ndarray:
+        return T[:3, :3] @ self.palm + T[:3, 3]
+
+    def _reachable(self, state: TeacherState) -> np.ndarray:
+        poses, _, points, _ = self.grasps
+        G = state.object_pose @ poses  # (N, 4, 4)
+        z = np.einsum("nj,npj->np", G[:, 2, :3], points) + G[:, 2, 3:4]
+        return z.min(1) >= -self.cfg.table_clearance
+
+    def cost(self, state: TeacherState) -> np.ndarray:
+        """(N,) estimated steps to reach each grasp's pre-grasp (inf: below the table where the object now lies)."""
+        cfg, L = self.cfg, self.layout
+        H = self.hand_pose(state)
+        c = state.object_pose[:3, 3]
+        p0 = self._palm(H) - c
+        r0 = np.linalg.norm(p0)
+        out = np.full(len(self.grasps[0]), np.inf)
+        ok = self._reachable(state)
+        for i in np.flatnonzero(ok):
+            G = self.grasp_pose(state, i)
+            P = G.copy()
+            P[:3, 3] -= self.backoff[i] * G[:3, 2]
+            p1 = self._palm(P) - c
+            r1 = np.linalg.norm(p1)
+            arc = math.acos(float(np.clip(p0 @ p1 / max(r0 * r1, 1e-12), -1.0, 1.0)))
+            path = arc * max(r0, r1) + abs(r1 - r0)
+            out[i] = max(path / L.max_translation, _angle(H[:3, :3].T @ G[:3, :3]) / L.max_rotation)
+        return out
+
+    def select(self, state: TeacherState) -> int:
+        """The stored grasp reachable soonest (kept unless another costs under `switch_ratio` x the current one's)."""
+        cost = self.cost(state)
+        best = int(np.argmin(cost))
+        if self.index >= 0 and np.isfinite(cost[self.index]) and cost[best] >= self.cfg.switch_ratio * cost[self.index]:
+            return self.index
+        return best
+
+    # -- the step ----------------------------------------------------------------------------------------------------
+    def act(self, state: TeacherState) -> TeacherAction:
+        """The step from `state` (see the module docstring)."""
+        if self.grasps is None:
+            raise RuntimeError("GraspTeacher.act: call reset(grasps, state) first")
+        cfg = self.cfg
+        if not self._reachable(state)[self.index] or (self.retreating is False and self.approach_start is None):
+            new = self.select(state)
+            if new != self.index:
+                self.index, self.approach_start = new, None
+        G = self.grasp_pose(state)
+        _, q_grasps, _, q_opens = self.grasps
+        q_grasp, q_open = q_grasps[self.index], q_opens[self.index]
+        H = self.hand_pose(state)
+        e = G[:3, :3].T @ (self._palm(H) - self._palm(G))  # the palm's offset in the grasp frame
+        along, lateral = float(e[2]), float(np.linalg.norm(e[:2]))
+        angle = _angle(G[:3, :3].T @ H[:3, :3])
+        obj = state.object_pose[:3, 3]
+
+        if self.retreating and along <= -self.backoff[self.index] + cfg.arrive_tolerance:
+            self.retreating, self.approach_start = False, None
+            self.index = self.select(state)
+            return self.act(state)
+        at_grasp = np.linalg.norm(e) <= cfg.arrive_tolerance and angle <= cfg.arrive_angle
+        on_line = (
+            lateral <= cfg.line_tolerance
+            and angle <= cfg.angle_tolerance
+            and -self.backoff[self.index] - cfg.line_tolerance <= along <= cfg.arrive_tolerance
+        )
+        if self.retreating:
+            return self._retreat(state, G, along, q_open)
+        if self.closing_started and np.linalg.norm(e) > cfg.hold_distance:
+            self.closing_started, self.waited, self.stops_sent = False, 0, 0  # knocked off the grasp: start over
+        if at_grasp or self.closing_started:
+            if not self.closing_started:  # hold the base where the grasp is now: the object moving under the closing
+                self.closing_started, self.hold = True, G.copy()  # fingers must not be chased
+            return self._close(state, self.hold, q_grasp)
+        if on_line:
+            if self.approach_start is None:
+                self.approach_start = obj.copy()
+            elif np.linalg.norm(obj - self.approach_start) > cfg.push_tolerance and self.retries < cfg.max_retries:
+                self.retreating, self.retries = True, self.retries + 1
+                return self._retreat(state, G, along, q_open)
+            return self._approach(state, G, along, q_open)
+        self.approach_start = None
+        return self._reach(state, G, q_open)
+
+    def _approach(self, state, G, along, q_open) -> TeacherAction:
+        cfg, L = self.cfg, self.layout
+        speed = cfg.margin * L.max_translation * (cfg.slow_speed if along > -cfg.slow_distance else 1.0)
+        speed /= max(np.abs(G[:3, 2]).max(), 1e-9)  # per-coordinate bounds: a diagonal axis allows a longer step
+        s = min(0.0, along + speed)
+        target = G.copy()
+        target[:3, 3] = G[:3, 3] + s * G[:3, 2]
+        return self._move(state, target, q_open, "approach", stop=-1.0)
+
+    def _retreat(self, state, G, along, q_open) -> TeacherAction:
+        cfg, L = self.cfg, self.layout
+        s = max(-self.backoff[self.index], along - cfg.margin * L.max_translation)
+        target = G.copy()
+        target[:3, 3] = G[:3, 3] + s * G[:3, 2]
+        return self._move(state, target, q_open, "retreat", stop=-1.0)
+
+    def _close(self, state, G, q_grasp) -> TeacherAction:
+        cfg = self.cfg
+        q_open = self.grasps[3][self.index]
+        q_grasp = q_open + cfg.close_fraction * (q_grasp - q_open)
+        there = np.abs(state.q_target - q_grasp).max() <= 1e-6
+        if self.stops_sent:  # the env refused the stop: squeeze on
+            q_next = np.clip(state.q_target + cfg.squeeze_step * self.closing, self.lower, self.upper)
+            self.stops_sent += 1
+            return self._move(state, G, q_next, "stop", stop=1.0)
+        if there:
+            tracked = np.abs(state.q - state.q_target).max() <= cfg.track_tolerance
+            if tracked or self.waited >= cfg.settle_steps:
+                self.stops_sent = 1
+                return self._move(state, G, q_grasp, "stop", stop=1.0)
+            self.waited += 1
+        return self._move(state, G, q_grasp, "close", stop=-1.0)
+
+    def _reach(self, state, G, q_open) -> TeacherAction:
+        """Toward the pre-grasp around the object (a share f of what is left of every coordinate)."""
+        cfg, L = self.cfg, self.layout
+        H = self.hand_pose(state)
+        P = G.copy()
+        P[:3, 3] -= self.backoff[self.index] * G[:3, 2]
+        c = state.object_pose[:3, 3]
+        p0, p1 = self._palm(H) - c, self._palm(P) - c
+        r0, r1 = np.linalg.norm(p0), np.linalg.norm(p1)
+        u0, u1 = p0 / max(r0, 1e-9), p1 / max(r1, 1e-9)
+        rot = _log(H[:3, :3].T @ P[:3, :3])
+        if r0 < r1 - cfg.line_tolerance:  # too close to the object off the line: back away first, opening
+            target = H.copy()
+            target[:3, 3] += (min(r1, r0 + 2 * L.max_translation) - r0) * u0
+            return self._move(state, target, q_open, "reach", stop=-1.0)
+        arc = math.acos(float(np.clip(u0 @ u1, -1.0, 1.0)))
+        # swing wide while far from the pre-grasp (in direction or orientation), so that the open fingers clear the
+        # object, and come in to the pre-grasp's distance as both converge
+        far = min(1.0, max(arc / cfg.swing_arc, np.linalg.norm(rot) / cfg.swing_arc))
+        r_want = r1 + cfg.swing_clearance * far
+        path = arc * max(r0, r_want) + abs(r_want - r0)
+        m = cfg.margin
+        f = min(  # optimistic: the bounds are per coordinate, so a diagonal step may be up to sqrt(3) x longer
+            1.0,
+            math.sqrt(3) * m * L.max_translation / max(path, 1e-9),
+            math.sqrt(3) * m * L.max_rotation / max(np.linalg.norm(rot), 1e-9),
+            m * L.max_joint / max(np.abs(q_open - state.q_target).max(), 1e-9),
+        )
+        for _ in range(4):  # shrink f until the step's root translation and rotation fit their per-coordinate bounds
+            target = _pose(H[:3, :3] @ rotvec_to_matrix(f * rot), np.zeros(3))
+            r = r0 + min(r_want - r0, m * L.max_translation) if r_want > r0 else r0 + f * (r_want - r0)
+            target[:3, 3] = c + r * _slerp_dir(u0, u1, f) - target[:3, :3] @ self.palm
+            root = target @ self.root_in_hand
+            over = max(
+                np.abs(root[:3, 3] - state.root_target[:3, 3]).max() / (m * L.max_translation),
+                np.abs(_log(root[:3, :3] @ state.root_target[:3, :3].T)).max() / (m * L.max_rotation),
+            )
+            if over <= 1.0 + 1e-6:
+                break
+            f /= over
+        q_next = state.q_target + f * (q_open - state.q_target)
+        return self._move(state, target, q_next, "reach", stop=-1.0)
+
+    # -- actions -----------------------------------------------------------------------------------------------------
+    def _move(self, state, hand_target, q_next, phase, *, stop: float) -> TeacherAction:
+        """The bounded step from the current targets toward (hand frame pose, joints), in both action spaces."""
+        L, m = self.layout, self.cfg.margin
+        root = hand_target @ self.root_in_hand
+        dp = np.clip(root[:3, 3] - state.root_target[:3, 3], -m * L.max_translation, m * L.max_translation)
+        dr = np.clip(_log(root[:3, :3] @ state.root_target[:3, :3].T), -m * L.max_rotation, m * L.max_rotation)
+        dq = np.clip(np.asarray(q_next) - state.q_target, -m * L.max_joint, m * L.max_joint)
+        dq = np.clip(state.q_target + dq, self.lower, self.upper) - state.q_target
+        disp = self._key_point_step(state.q_target, dq)
+        big = np.abs(disp).max()
+        if big > m * L.max_keypoint:  # FK is near linear over one step: scale the joint change into the bound
+            dq = dq * (m * L.max_keypoint / big)
+            disp = self._key_point_step(state.q_target, dq)
+        env_action = ActionLayout.join_env(dp, dr, dq, [stop])
+        policy_action = ActionLayout.join_policy(disp, dp, dr, [stop])
+        return TeacherAction(env_action, policy_action, phase, self.index)
+
+    def _key_point_step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """(K, 2, 3) per-finger (middle, tip) key point displacements FK(q + dq) - FK(q) in the hand frame."""
+        with torch.no_grad():
+            kp = self.kin.key_points(torch.as_tensor(np.stack([q, q + dq])))
+        kp = kp[:, 1:].numpy().reshape(2, -1, 2, 3)
+        return kp[1] - kp[0]

@@ -1,0 +1,149 @@
+"""The closed-loop privileged teacher: it lifts smoke objects from the env's starts for two hands, also after random
+steps; its labels stay within the bounds and speak the policy's action space; from a state off its path it drives
+back toward the grasp; bad use is refused.
+
+The grasps are tests/fixtures/smoke_grasps (made by `crossgrasp synth --hand H --objects smoke --out
+tests/fixtures/smoke_grasps select.grasps_per_object=4 objects.every=1`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from crossgrasp.demos.rollout import OpenLoopExpert, TeacherExpert, expert_episode, random_prefix
+from crossgrasp.demos.store import GraspStore
+from crossgrasp.demos.teacher import GraspTeacher, TeacherState
+from crossgrasp.envs import GraspEnv
+from crossgrasp.geometry.rotations import matrix_to_quat
+from crossgrasp.hands import load_hand
+from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
+from crossgrasp.objects import load_object_set
+
+GRASPS = Path(__file__).resolve().parent / "fixtures" / "smoke_grasps"
+CASES = [("shadow", "cylinder_r25mm_h100mm"), ("schunk_svh", "box_40x60x80mm")]
+
+
+def _env(hand: str, obj: str):
+    spec = load_hand(hand)
+    return spec, GraspEnv(hand=spec, objects=load_object_set("smoke").subset([obj]), seed=0)
+
+
+@pytest.mark.parametrize(("hand", "obj"), CASES)
+def test_the_teacher_lifts_a_smoke_object_from_the_envs_start(hand, obj):
+    spec, env = _env(hand, obj)
+    try:
+        traj, info = expert_episode(env, TeacherExpert(GraspTeacher(spec)), GraspStore(GRASPS, hand), seed=0)
+    finally:
+        env.close()
+    assert info["success"] and info["stopped"] and info["ended"] == "stop"
+    assert set(info["phases"]) >= {"reach", "approach", "close", "stop"}
+    # every label within the bounds, in both action spaces
+    env_high = ACTION_LAYOUT.env_high(spec.dof, dtype=torch.float64).numpy()
+    pol_high = ACTION_LAYOUT.policy_high(spec.num_fingers, dtype=torch.float64).numpy()
+    assert np.all(np.abs(traj.get("env_action").double().numpy()) <= env_high + 1e-6)
+    assert np.all(np.abs(traj.get("action").double().numpy()) <= pol_high + 1e-6)
+    assert float(traj.get("action")[-1, -1]) == 1.0 and float(traj.get("action")[0, -1]) == -1.0
+
+
+def test_the_teacher_still_lifts_after_random_steps():
+    spec, env = _env(*CASES[0])
+    try:
+        _, info = expert_episode(
+            env, TeacherExpert(GraspTeacher(spec)), GraspStore(GRASPS, spec.name), seed=0,
+            prefix=random_prefix(np.random.default_rng(0)), prefix_steps=30,
+        )  # fmt: skip
+    finally:
+        env.close()
+    assert info["prefix_steps"] == 30 and info["success"]
+
+
+def test_the_policy_side_label_is_the_key_point_motion_of_the_joint_step():
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec)
+    try:
+        env.set_seed(0)
+        env.reset()
+        teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env))
+        state = TeacherState.from_env(env)
+        a = teacher.act(state)
+    finally:
+        env.close()
+    dp, dr, dq, stop = ActionLayout.split_env(a.env_action, spec.dof)
+    kp, dp2, dr2, stop2 = ActionLayout.split_policy(a.policy_action, spec.num_fingers)
+    with torch.no_grad():
+        k = teacher.kin.key_points(torch.as_tensor(np.stack([state.q_target, state.q_target + dq])))
+    want = (k[1, 1:] - k[0, 1:]).numpy().reshape(spec.num_fingers, 2, 3)
+    assert np.allclose(kp, want, atol=1e-9) and np.abs(dq).max() > 0
+    assert np.array_equal(dp, dp2) and np.array_equal(dr, dr2) and stop[0] == stop2[0] == -1.0
+
+
+def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
+    """The hand teleported 4 cm sideways of the approach line near the object, fingers half closed: the label moves
+    the palm toward the pre-grasp and opens the fingers; followed, it gets back on the line and closes."""
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec)
+    store = GraspStore(GRASPS, spec.name)
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        i = teacher.reset(store.load(env.object_name), state, env._asset.query())
+        G = teacher.grasp_pose(state)
+        off = G.copy()
+        off[:3, 3] += -0.05 * G[:3, 2] + 0.04 * G[:3, 0]  # 5 cm back and 4 cm sideways
+        q_half = 0.5 * (teacher.grasps[1][i] + teacher.grasps[3][i])
+        root = off @ teacher.root_in_hand
+        env.world.reset_hand(root[:3, 3], matrix_to_quat(root[:3, :3]), q_half)
+        state = TeacherState.from_env(env)
+        P = G.copy()
+        P[:3, 3] -= teacher.backoff[i] * G[:3, 2]
+        before = np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(P))
+        a = teacher.act(state)
+        assert a.phase == "reach"
+        _, _, dq, _ = ActionLayout.split_env(a.env_action, spec.dof)
+        assert float(dq @ teacher.closing) < 0  # opening
+        phases, to_pre = [], []
+        for _ in range(80):
+            env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))
+            state = TeacherState.from_env(env)
+            a = teacher.act(state)
+            phases.append(a.phase)
+            to_pre.append(np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(P)))
+            if a.phase in ("close", "stop"):
+                break
+        after = np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(teacher.grasp_pose(state)))
+    finally:
+        env.close()
+    assert before > 0.03 and min(to_pre) < 0.01 and "approach" in phases and phases[-1] in ("close", "stop") and after < 0.01
+
+
+def test_the_open_loop_expert_plays_the_same_episode_toward_the_same_grasp():
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec)
+    store = GraspStore(GRASPS, spec.name)
+    try:
+        _, closed = expert_episode(env, TeacherExpert(teacher), store, seed=1)
+        _, open_ = expert_episode(env, OpenLoopExpert(GraspTeacher(spec)), store, seed=1)
+    finally:
+        env.close()
+    assert closed["object"] == open_["object"] and closed["grasp"] == open_["grasp"]
+    assert set(open_["phases"]) <= {"plan", "stop"}
+
+
+def test_bad_use_is_refused():
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec)
+    try:
+        env.reset()
+        state = TeacherState.from_env(env)
+        with pytest.raises(RuntimeError, match="call reset"):
+            teacher.act(state)
+        with pytest.raises(ValueError, match="no stored grasps"):
+            teacher.reset((np.zeros((0, 4, 4)), np.zeros((0, spec.dof))), state)
+    finally:
+        env.close()
