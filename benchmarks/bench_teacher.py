@@ -4,8 +4,9 @@
     python benchmarks/bench_teacher.py run --hand allegro --episodes 200 --modes teacher
     python benchmarks/bench_teacher.py report                                      # -> results/teacher.json
 
-Modes, each on the same episodes (seeds 0 .. N-1 of GraspEnv over the hand's training objects that have grasps in
-its store, data/grasps/<hand>; the env draws the object and the start from the seed, as in training):
+Modes, each on the same episodes: seeds 1000 .. 1000 + N - 1 of GraspEnv over the hand's training objects that have
+grasps in its store (data/grasps/<hand>); the env draws the object and the start from the seed, as in training. The
+teacher's defaults were chosen on Shadow seeds 0-99, so the reported seeds are others.
 - teacher: `GraspTeacher` (crossgrasp.demos.teacher) from the reset to the end;
 - open_loop: the paper's interpolated demonstration (`DemoPlanner`), planned once at the reset toward the grasp the
   teacher chooses there;
@@ -20,6 +21,7 @@ read the privileged state), with the default SimConfig (the grip lift test).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -35,6 +37,7 @@ SUMMARY = RESULTS / "teacher.json"
 STORE = Path(__file__).resolve().parent.parent / "data" / "grasps"
 MODES = ("teacher", "open_loop", "perturbed")
 PREFIX_STEPS = 30
+FIRST_SEED = 1000  # the teacher's settings were chosen on seeds 0-99; the reported episodes are seeds 1000 on
 
 
 def _objects(hand: str):
@@ -47,9 +50,18 @@ def _objects(hand: str):
     return store, objects.subset([n for n in objects.names if n in have])
 
 
-def run(hand: str, episodes: int, modes: list[str], progress: bool = True) -> None:
+def run(
+    hand: str,
+    episodes: int,
+    modes: list[str],
+    progress: bool = True,
+    parts: Path = PARTS,
+    overrides: tuple = (),
+    first_seed: int = FIRST_SEED,
+) -> None:
+    from crossgrasp.config import load_config
     from crossgrasp.demos.rollout import OpenLoopExpert, TeacherExpert, expert_episode, random_prefix
-    from crossgrasp.demos.teacher import GraspTeacher
+    from crossgrasp.demos.teacher import GraspTeacher, TeacherConfig
     from crossgrasp.envs import GraspEnv
     from crossgrasp.hands import load_hand
 
@@ -58,15 +70,18 @@ def run(hand: str, episodes: int, modes: list[str], progress: bool = True) -> No
     if not len(objects.names):
         raise SystemExit(f"no training object has grasps of {hand} in {store.folder}")
     env = GraspEnv(hand=spec, objects=objects, seed=0)
-    teacher = GraspTeacher(spec)
-    PARTS.mkdir(parents=True, exist_ok=True)
+    teacher = GraspTeacher(spec, load_config(TeacherConfig, overrides=list(overrides)))
+    parts.mkdir(parents=True, exist_ok=True)
     try:
         for mode in modes:
-            path = PARTS / f"{hand}_{mode}.json"
+            path = parts / f"{hand}_{mode}.json"
             part = json.loads(path.read_text()) if path.exists() else {"meta": {}, "episodes": []}
-            part["meta"] = {"hand": hand, "mode": mode, "objects": len(objects.names), **machine_info()}
+            part["meta"] = {
+                "hand": hand, "mode": mode, "objects": len(objects.names), "teacher": dataclasses.asdict(teacher.cfg),
+                **machine_info(),
+            }  # fmt: skip
             have = {e["seed"] for e in part["episodes"]}
-            todo = [s for s in range(episodes) if s not in have]
+            todo = [s for s in range(first_seed, first_seed + episodes) if s not in have]
             expert = OpenLoopExpert(teacher) if mode == "open_loop" else TeacherExpert(teacher)
             bar = None
             if progress:
@@ -75,7 +90,7 @@ def run(hand: str, episodes: int, modes: list[str], progress: bool = True) -> No
                 bar = tqdm(total=len(todo), desc=f"{hand} {mode}", unit="ep")
             for i, seed in enumerate(todo):
                 t0 = time.perf_counter()
-                prefix = random_prefix(np.random.default_rng(1000 + seed)) if mode == "perturbed" else None
+                prefix = random_prefix(np.random.default_rng(10_000 + seed)) if mode == "perturbed" else None
                 _, info = expert_episode(
                     env, expert, store, seed=seed, prefix=prefix, prefix_steps=PREFIX_STEPS if prefix else 0
                 )
@@ -101,9 +116,9 @@ def _rate(k: int, n: int) -> dict:
     return {"k": int(k), "n": int(n), "rate": k / n if n else None, "wilson95": [lo, hi]}
 
 
-def report() -> dict:
+def report(parts: Path = PARTS, summary: Path = SUMMARY) -> dict:
     out: dict = {}
-    for path in sorted(PARTS.glob("*.json")):
+    for path in sorted(parts.glob("*.json")):
         part = json.loads(path.read_text())
         eps = part["episodes"]
         hand, mode = part["meta"]["hand"], part["meta"]["mode"]
@@ -121,7 +136,7 @@ def report() -> dict:
             "seconds_per_episode": float(np.mean([e.get("seconds", 0.0) for e in eps])) if eps else None,
             "meta": part["meta"],
         }
-    atomic_write_json(SUMMARY, out)
+    atomic_write_json(summary, out)
     for hand, modes in out.items():
         for mode, r in modes.items():
             s = r["success"]
@@ -139,12 +154,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hand", default="shadow")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
+    ap.add_argument(
+        "--first-seed", type=int, default=FIRST_SEED, help="episodes are seeds first-seed, first-seed + 1, ..."
+    )
+    ap.add_argument("--parts", type=Path, default=PARTS, help="the folder of the per-episode records")
     ap.add_argument("--no-progress", action="store_true")
-    args = ap.parse_args(argv)
+    ap.add_argument("overrides", nargs="*", help="TeacherConfig settings, e.g. close_fraction=0.5")
+    args = ap.parse_intermixed_args(argv)
     if args.stage == "run":
-        run(args.hand, args.episodes, args.modes, progress=not args.no_progress)
+        run(args.hand, args.episodes, args.modes, progress=not args.no_progress, parts=args.parts,
+            overrides=tuple(args.overrides), first_seed=args.first_seed)  # fmt: skip
     else:
-        report()
+        report(args.parts, args.parts / "summary.json" if args.parts != PARTS else SUMMARY)
     return 0
 
 

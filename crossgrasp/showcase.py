@@ -2,11 +2,12 @@
 
 1. `shipped_hands`: every shipped hand's summary (fingers, DOF, key point size, links, self-collision at rest);
 2. `crossgrasp.viz.hands.render_shipped_gallery` and `crossgrasp.viz.ibs.ibs_picture`: the hand gallery and an IBS;
-3. `scripted_grasps`: one fixed scripted side grasp of a YCB object per hand, judged by the lift test (no policy);
+3. `teacher_demos`: the closed-loop privileged teacher (`crossgrasp.demos.teacher`) reaching and lifting a training
+   object with every shipped hand, from the env's own start, as a GIF per hand;
 4. `demonstration_gif`: an interpolated demonstration of a synthesised Shadow grasp (the shipped grasp store);
 5. `policy_demo`: the shipped policy (trained on Shadow only) driving Shadow and a transferred hand on a YCB object.
 
-Steps 4 and 5 need the shipped data (``data/grasps``, ``checkpoints/``: `crossgrasp.paths`) and return None without it.
+Steps 3 to 5 need the shipped data (``data/grasps``, ``checkpoints/``: `crossgrasp.paths`) and return None without it.
 The caller (the `demo` verb) prints each step's result as it arrives.
 
 Example:
@@ -27,14 +28,14 @@ __all__ = [
     "DEMO_OBJECT",
     "TRANSFER_HAND",
     "PolicyDemo",
-    "ScriptedGrasp",
+    "TeacherDemo",
     "demonstration_gif",
     "policy_demo",
-    "scripted_grasps",
     "shipped_hands",
+    "teacher_demos",
 ]
 
-DEMO_OBJECT = "005_tomato_soup_can"  # the YCB object of the IBS picture and the scripted grasps
+DEMO_OBJECT = "005_tomato_soup_can"  # the YCB object of the IBS picture
 TRANSFER_HAND = "schunk_svh"  # the hand the shipped policy drives through its transfer adapter
 
 
@@ -46,37 +47,60 @@ def shipped_hands() -> list[HandSummary]:
 
 
 @dataclasses.dataclass(frozen=True)
-class ScriptedGrasp:
-    """The lift test after a scripted side grasp: did the object stay in the hand, how far it rose (m)."""
+class TeacherDemo:
+    """One teacher episode of a hand: the object, the grasp, whether the env's lift test passed, steps, the GIF."""
 
     hand: str
+    object: str
+    grasp: int
     success: bool
-    rise: float
-    touching_joints: int
+    steps: int
+    tried: int
+    gif: Path
 
 
-def scripted_grasps(object_name: str = DEMO_OBJECT) -> list[ScriptedGrasp]:
-    """One fixed scripted side grasp of YCB `object_name` per shipped hand, then the lift test (close, squeeze, lift
-    0.6 m; pass at 0.2 m). No policy is involved: finding a grasp that holds, for every hand, is the policy's job."""
-    import torch
+def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12) -> list[TeacherDemo]:
+    """Per shipped hand with grasps in the shipped store: teacher episodes from GraspEnv's own starts (seeds 0, 1, ...;
+    over the hand's first `objects` stored training objects) until one lifts (at most `tries`), as
+    ``out/teacher_<hand>.gif`` (the camera following the object). Hands without shipped grasps are left out."""
+    from crossgrasp.demos.export import stored_objects
+    from crossgrasp.demos.rollout import TeacherExpert, expert_episode
+    from crossgrasp.demos.store import GraspStore, GraspStoreError
+    from crossgrasp.demos.teacher import GraspTeacher
+    from crossgrasp.envs import GraspEnv
+    from crossgrasp.hands import list_hands, load_hand
+    from crossgrasp.viz.episode import follow_object, save_gif
 
-    from crossgrasp.hands import HandKinematics, list_hands, load_hand
-    from crossgrasp.objects import load_object_set
-    from crossgrasp.sim.scripted import scripted_side_grasp
-    from crossgrasp.sim.world import GraspWorld
-
-    asset = load_object_set("ycb").get(object_name)
+    root = find_shipped(GRASP_STORE)
+    if root is None:
+        return []
     results = []
     for name in list_hands():
         spec = load_hand(name)
-        world = GraspWorld(spec)
+        store = GraspStore(root, spec.name)
         try:
-            world.set_object(asset.urdf_path())
-            kin = HandKinematics(spec, num_surface_points=500, dtype=torch.float64)
-            result = world.lift_test(scripted_side_grasp(world, kin))
+            objs = stored_objects(store, "train")
+        except GraspStoreError:
+            continue
+        env = GraspEnv(hand=spec, objects=objs.subset(objs.names[:objects]), seed=0)
+        expert = TeacherExpert(GraspTeacher(spec))
+        try:
+            for k in range(tries):
+                frames: list = []
+                _, info = expert_episode(
+                    env, expert, store, seed=k, on_step=lambda e, f=frames: f.append(follow_object(e.world))
+                )
+                if info["success"] or k == tries - 1:
+                    frames += [frames[-1]] * 15  # hold the lifted object a moment
+                    gif = save_gif(frames, Path(out) / f"teacher_{spec.name}.gif")
+                    results.append(
+                        TeacherDemo(
+                            spec.name, info["object"], info["grasp"], info["success"], info["steps"], k + 1, gif
+                        )
+                    )
+                    break
         finally:
-            world.close()
-        results.append(ScriptedGrasp(name, bool(result.success), float(result.rise), int(result.touching_joints)))
+            env.close()
     return results
 
 

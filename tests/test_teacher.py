@@ -37,11 +37,11 @@ def _env(hand: str, obj: str):
 def test_the_teacher_lifts_a_smoke_object_from_the_envs_start(hand, obj):
     spec, env = _env(hand, obj)
     try:
-        traj, info = expert_episode(env, TeacherExpert(GraspTeacher(spec)), GraspStore(GRASPS, hand), seed=0)
+        traj, info = expert_episode(env, TeacherExpert(GraspTeacher(spec)), GraspStore(GRASPS, hand), seed=1)
     finally:
         env.close()
     assert info["success"] and info["stopped"] and info["ended"] == "stop"
-    assert set(info["phases"]) >= {"reach", "approach", "close", "stop"}
+    assert set(info["phases"]) >= {"reach", "approach", "close", "stop"} and info["steps"] < 200
     # every label within the bounds, in both action spaces
     env_high = ACTION_LAYOUT.env_high(spec.dof, dtype=torch.float64).numpy()
     pol_high = ACTION_LAYOUT.policy_high(spec.num_fingers, dtype=torch.float64).numpy()
@@ -119,7 +119,13 @@ def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
         after = np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(teacher.grasp_pose(state)))
     finally:
         env.close()
-    assert before > 0.03 and min(to_pre) < 0.01 and "approach" in phases and phases[-1] in ("close", "stop") and after < 0.01
+    assert (
+        before > 0.03
+        and min(to_pre) < 0.01
+        and "approach" in phases
+        and phases[-1] in ("close", "stop")
+        and after < 0.01
+    )
 
 
 def test_the_open_loop_expert_plays_the_same_episode_toward_the_same_grasp():

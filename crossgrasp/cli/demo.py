@@ -23,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from crossgrasp.viz.ibs import ibs_picture
 
     out: Path = args.out
-    print("crossgrasp demo: the shipped hands, a demonstration, and the shipped policy driving two hands")
+    print("crossgrasp demo: the shipped hands, the teacher lifting with each, a demonstration, and the shipped policy")
     print(f"{'hand':<12}{'K':>3}{'DOF':>5}{'s_key':>7}{'links':>7}{'L_self(rest)':>14}")
     for h in showcase.shipped_hands():
         s = h.spec
@@ -31,13 +31,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"gallery: {render_shipped_gallery(out / 'hand_gallery.png')}")
     print(f"IBS picture: {ibs_picture('shadow', showcase.DEMO_OBJECT, out / 'ibs.png')}")
 
-    print(
-        f"one fixed scripted side grasp of YCB {showcase.DEMO_OBJECT} per hand, then the lift test (close, squeeze, lift 0.6 m;"
-    )
-    print("pass at 0.2 m). No policy is involved: finding a grasp that holds, for every hand, is the policy's job.")
-    for g in showcase.scripted_grasps():
-        verdict = "holds" if g.success else "drops"
-        print(f"  {g.hand:<12}{verdict:>6}  object rose {g.rise:+.3f} m, {g.touching_joints} joints touching")
+    print("the closed-loop teacher (privileged state, a stored grasp) reaching and lifting with every shipped hand:")
+    demos = showcase.teacher_demos(out)
+    if not demos:
+        print("  no shipped grasps (data/grasps): skipping the teacher GIFs")
+    for d in demos:
+        verdict = "lifted it" if d.success else "did not lift it"
+        print(
+            f"  {d.hand:<12} {d.object}, grasp {d.grasp}: {d.steps} steps, {verdict} (episode {d.tried}); GIF {d.gif}"
+        )
 
     gif = showcase.demonstration_gif(out / "demo_shadow.gif")
     if gif is None:

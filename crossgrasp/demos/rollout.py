@@ -160,4 +160,3 @@ def expert_episode(
         "prefix_steps": n_prefix, "q1": float(last.get(keys.Q1)), "phases": phases, "ended": ended, "seed": int(seed),
     }  # fmt: skip
     return torch.stack(frames), info
-

@@ -8,22 +8,28 @@ poses in the object's frame, joints), so it labels any state, its own or another
 1. **re-target**: the chosen grasp is placed on the object where it is now, G = T_object @ hand_in_object, every step;
    its pre-grasp P is G backed off along the approach (the palm normal, the grasp frame's z): `pregrasp_distance`, or,
    given the object's mesh, the least distance from there (up to `max_pregrasp_distance`) at which the open hand
-   clears the object by `pregrasp_clearance`;
+   clears the object by `pregrasp_clearance`. The open hand is the grasp's joints backed off against their closing
+   directions by the first of `open_amounts` whose sweep along the approach clears the object;
 2. **reach** (off the approach line): the palm centre swings around the object's centre toward P's on a sphere (its
-   direction along the great circle, its distance linearly; a palm closer to the object than P first backs away
-   radially), the orientation turns toward G's, and the joints open to the grasp's open pose (the grasp's joints
-   backed off `open_amount` against their closing directions), all in the same fraction of what is left, so that they
-   arrive together;
+   direction along the great circle, its distance linearly, kept up to `swing_clearance` wider while far from P; a
+   palm closer to the object than P first backs away radially), the orientation turns toward G's and the joints open,
+   all by the same share of what is left (the largest the per-step bounds allow), so that they arrive together;
 3. **approach** (on the line: lateral offset <= `line_tolerance`, angle <= `angle_tolerance`): straight along the
-   approach axis, the hand open, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the
-   lateral offset and the angle on the way. When the object has moved more than `push_tolerance` since the approach
-   began, the hand backs off to the pre-grasp and re-selects (at most `max_retries` times);
-4. **close** (at the grasp within `arrive_tolerance` / `arrive_angle`): the joints go to the grasp's (within the joint and
-   key point bounds) while the base holds the grasp pose of the moment the closing began (following the object
-   there would chase what the closing fingers push; a palm knocked more than `hold_distance` off the grasp starts
-   over); once the joint targets are there and the measured
-   joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1. When the env refuses
-   the stop (too few components in contact) the fingers squeeze on along their closing directions, stop still 1.
+   approach axis, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the lateral offset and
+   the angle on the way; over the last `preshape_distance` the fingers close toward the grasp's joints in proportion
+   (a human's pre-shaping), so that they reach them as the palm arrives. The object moving more than `push_tolerance`
+   since the approach began (or, with `retreat_on_touch`, any touch farther out than `contact_distance`) sends the
+   hand straight back along its axis and the teacher re-selects, trying the other grasps first (at most
+   `max_retries` times);
+4. **close** (at the grasp within `arrive_tolerance` / `arrive_angle`, or touching the object within
+   `contact_distance` of it): the joints go to the grasp's (within the joint and key point bounds) while the base
+   holds its pose of the moment the closing began (following the object there would chase what the closing fingers
+   push; a palm knocked more than `hold_distance` off the grasp starts over); once the joint targets are there and
+   the measured joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1. When
+   the env refuses the stop (too few components in contact) the fingers squeeze on along their closing directions,
+   stop still 1.
+
+The defaults were chosen on Shadow episodes from the env's starts, seeds 0-99 (BENCHMARKS.md, "Teacher").
 
 Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
 action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]
@@ -67,19 +73,30 @@ class TeacherConfig:
             clear the object by `pregrasp_clearance`.
         slow_distance, slow_speed: over the last `slow_distance` of the approach the hand moves at `slow_speed` x the
             translation bound.
-        open_amount: the approach's open hand: each closing joint backed off this much from the grasp's.
+        open_amounts: the approach's open hand: each closing joint backed off one of these from the grasp's (rad; the
+            first whose approach clears the object, see `sweep_clearance`).
+        sweep_clearance: the open hand swept along the approach must clear the object by this.
         line_tolerance, angle_tolerance: the palm is on the approach line within this lateral offset and angle.
         arrive_tolerance, arrive_angle: the hand is at the grasp within these.
         track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
         settle_steps: at most this many steps waiting at the grasp for the joints to track.
         push_tolerance: the object moving this far during the approach (before the closing) sends the hand back to
             the pre-grasp.
+        contact_distance: on the approach, a hand touching the object within this of the grasp starts the closing
+            there (a real hand's contact-triggered grasp); touching it farther out sends it back when
+            `retreat_on_touch` (else only moving the object by `push_tolerance` does).
         hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
             farther than this from it (then it starts over).
         max_retries: at most this many such retreats per episode.
+        close_fraction: the closing takes the joints this share of the way from the open pose to the grasp's before
+            the stop (the env's stop then closes the hand on the object, as the lift test does).
+        preshape_distance, preshape_share: over the approach's last `preshape_distance` the joints already close
+            `preshape_share` of that way, in proportion (0: off).
         swing_clearance, swing_arc: the reach keeps the palm up to `swing_clearance` farther from the object's centre
             than the pre-grasp while the direction or the orientation is more than `swing_arc` (rad) from the
             pre-grasp's (in proportion below that), so that the open fingers clear the object as the hand swings.
+        reach_pivot: the point of the hand that the reach swings around the object ("palm": the palm centre; "root":
+            the root link's origin, which the base action moves, so that turning the hand costs no translation).
         squeeze_step: after a refused stop, the joint targets move this much per step along the closing directions.
         switch_ratio: re-selecting takes another grasp only if its cost is below this share of the current one's.
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
@@ -88,26 +105,32 @@ class TeacherConfig:
 
     pregrasp_distance: float = setting(0.06, gt=0)
     pregrasp_clearance: float = setting(0.03, ge=0)
-    max_pregrasp_distance: float = setting(0.12, gt=0)
+    max_pregrasp_distance: float = setting(0.09, gt=0)
     slow_distance: float = setting(0.02, ge=0)
     slow_speed: float = setting(0.6, gt=0, le=1)
-    open_amount: float = setting(0.4, ge=0)
+    open_amounts: tuple[float, ...] = (0.4, 0.2, 0.0, 0.6)
+    sweep_clearance: float = setting(0.003, ge=0)
     line_tolerance: float = setting(0.01, gt=0)
-    angle_tolerance: float = setting(0.15, gt=0)
+    angle_tolerance: float = setting(0.25, gt=0)
     arrive_tolerance: float = setting(0.003, gt=0)
     arrive_angle: float = setting(0.05, gt=0)
     track_tolerance: float = setting(0.05, gt=0)
     settle_steps: int = setting(8, ge=0)
     push_tolerance: float = setting(0.015, gt=0)
     hold_distance: float = setting(0.02, gt=0)
+    contact_distance: float = setting(0.015, ge=0)
+    retreat_on_touch: bool = False
     close_fraction: float = setting(1.0, ge=0, le=1)
+    preshape_distance: float = setting(0.04, ge=0)
+    preshape_share: float = setting(1.0, ge=0, le=1)
     swing_clearance: float = setting(0.05, ge=0)
     swing_arc: float = setting(0.6, gt=0)
+    reach_pivot: str = setting("palm", choices=("palm", "root"))
     max_retries: int = setting(2, ge=0)
-    squeeze_step: float = setting(0.01, ge=0)
+    squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)
     table_clearance: float = setting(0.005, ge=0)
-    margin: float = setting(0.9, gt=0, le=1)
+    margin: float = setting(1.0, gt=0, le=1)
 
 
 @dataclasses.dataclass
@@ -118,12 +141,14 @@ class TeacherState:
         object_pose: (4, 4) the object's pose.
         root_target: (4, 4) the hand's root link target (the env's actions move it).
         q_target: (C,) joint targets; q: (C,) measured joints.
+        touching: how many of the hand's links touch the object.
     """
 
     object_pose: np.ndarray
     root_target: np.ndarray
     q_target: np.ndarray
     q: np.ndarray
+    touching: int = 0
 
     @classmethod
     def from_env(cls, env) -> TeacherState:
@@ -132,7 +157,8 @@ class TeacherState:
         obj_pos, obj_quat = world.object_pose()
         pos, quat = world.base_target
         return cls(_pose(quat_to_matrix(obj_quat), obj_pos), _pose(quat_to_matrix(quat), pos),
-                   np.array(world.q_target, dtype=np.float64), np.asarray(world.hand.joint_positions(), np.float64))  # fmt: skip
+                   np.array(world.q_target, dtype=np.float64), np.asarray(world.hand.joint_positions(), np.float64),
+                   len(world.touching_links()))  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -204,7 +230,8 @@ class GraspTeacher:
 
     # -- episode memory --------------------------------------------------------------------------------------------
     def _reset_memory(self) -> None:
-        self.retreating = False
+        self.failed: set[int] = set()  # grasps whose approach touched or moved the object: tried last
+        self.retreat_from: np.ndarray | None = None
         self.retries = 0
         self.approach_start: np.ndarray | None = None
         self.waited = 0
@@ -222,31 +249,48 @@ class GraspTeacher:
         q = np.clip(q.reshape(len(poses), -1), self.lower, self.upper)
         with torch.no_grad():
             points = self.kin.surface_points(torch.as_tensor(q)).numpy()  # (N, P, 3), hand frame
-        q_open = np.clip(q - self.cfg.open_amount * self.closing, self.lower, self.upper)
+        q_open, self.backoff = self._approach_poses(poses, q, query)
         self.grasps = (poses, q, points, q_open)
-        self.backoff = self._backoff(poses, q_open, query)
         self._reset_memory()
         self.index = -1
         self.index = self.select(state)
         return self.index
 
-    def _backoff(self, poses: np.ndarray, q_open: np.ndarray, query) -> np.ndarray:
-        """(N,) each grasp's pre-grasp distance (see `TeacherConfig.pregrasp_clearance`)."""
+    def _approach_poses(self, poses: np.ndarray, q: np.ndarray, query) -> tuple[np.ndarray, np.ndarray]:
+        """Each grasp's open hand for the approach (N, C) and its pre-grasp distance (N,).
+
+        Without the object's mesh: `open_amounts[0]` and `pregrasp_distance`. With it, per grasp, the first of
+        `open_amounts` whose open hand, swept along the approach line from the pre-grasp to `contact_distance` short
+        of the grasp, stays `sweep_clearance` clear of the object (else the one that comes closest to that), and
+        the least pre-grasp distance (from `pregrasp_distance`, 1 cm at a time, at most `max_pregrasp_distance`) at
+        which that hand clears the object by `pregrasp_clearance`."""
         cfg = self.cfg
-        out = np.full(len(poses), cfg.pregrasp_distance)
+        amounts = np.asarray(cfg.open_amounts, dtype=np.float64)
+        opens = np.clip(q[:, None] - amounts[None, :, None] * self.closing, self.lower, self.upper)  # (N, A, C)
         if query is None:
-            return out
+            return opens[:, 0], np.full(len(poses), cfg.pregrasp_distance)
+        N, A, C = opens.shape
         with torch.no_grad():
-            points = self.kin.surface_points(torch.as_tensor(q_open)).numpy()  # hand frame
+            points = self.kin.surface_points(torch.as_tensor(opens.reshape(-1, C))).numpy().reshape(N, A, -1, 3)
+        backs = np.arange(cfg.pregrasp_distance, cfg.max_pregrasp_distance + 1e-9, 0.01)
+        sweep = np.arange(cfg.contact_distance, cfg.pregrasp_distance + 1e-9, 0.01)
+        q_open, backoff = np.empty((N, C)), np.empty(N)
         for i, G in enumerate(poses):  # object frame
-            d = cfg.pregrasp_distance
-            while d < cfg.max_pregrasp_distance:
-                world = points[i] @ G[:3, :3].T + (G[:3, 3] - d * G[:3, 2])
-                if query.signed_distance(world).min() >= cfg.pregrasp_clearance:
+
+            def clearance(pts, d, G=G):  # (P, 3) hand frame points backed off d along the approach: least distance
+                return query.signed_distance(pts @ G[:3, :3].T + (G[:3, 3] - d * G[:3, 2])).min()
+
+            best = (-np.inf, 0)
+            for k in range(A):
+                worst = min(clearance(points[i, k], d) for d in sweep)
+                if worst >= cfg.sweep_clearance:
+                    best = (np.inf, k)
                     break
-                d += 0.01
-            out[i] = min(d, cfg.max_pregrasp_distance)
-        return out
+                best = max(best, (worst, k))
+            k = best[1]
+            q_open[i] = opens[i, k]
+            backoff[i] = next((d for d in backs if clearance(points[i, k], d) >= cfg.pregrasp_clearance), backs[-1])
+        return q_open, backoff
 
     # -- geometry ----------------------------------------------------------------------------------------------------
     def grasp_pose(self, state: TeacherState, i: int | None = None) -> np.ndarray:
@@ -268,7 +312,7 @@ class GraspTeacher:
 
     def cost(self, state: TeacherState) -> np.ndarray:
         """(N,) estimated steps to reach each grasp's pre-grasp (inf: below the table where the object now lies)."""
-        cfg, L = self.cfg, self.layout
+        L = self.layout
         H = self.hand_pose(state)
         c = state.object_pose[:3, 3]
         p0 = self._palm(H) - c
@@ -283,12 +327,16 @@ class GraspTeacher:
             r1 = np.linalg.norm(p1)
             arc = math.acos(float(np.clip(p0 @ p1 / max(r0 * r1, 1e-12), -1.0, 1.0)))
             path = arc * max(r0, r1) + abs(r1 - r0)
-            out[i] = max(path / L.max_translation, _angle(H[:3, :3].T @ G[:3, :3]) / L.max_rotation)
+            reach = max(path / L.max_translation, _angle(H[:3, :3].T @ G[:3, :3]) / L.max_rotation)
+            out[i] = reach + self.backoff[i] / L.max_translation  # and the approach
         return out
 
     def select(self, state: TeacherState) -> int:
         """The stored grasp reachable soonest (kept unless another costs under `switch_ratio` x the current one's)."""
         cost = self.cost(state)
+        if self.failed and not np.isfinite(np.delete(cost, list(self.failed))).any():
+            self.failed.clear()  # every reachable grasp has failed once: try them again
+        cost[list(self.failed)] = np.inf
         best = int(np.argmin(cost))
         if self.index >= 0 and np.isfinite(cost[self.index]) and cost[best] >= self.cfg.switch_ratio * cost[self.index]:
             return self.index
@@ -300,7 +348,9 @@ class GraspTeacher:
         if self.grasps is None:
             raise RuntimeError("GraspTeacher.act: call reset(grasps, state) first")
         cfg = self.cfg
-        if not self._reachable(state)[self.index] or (self.retreating is False and self.approach_start is None):
+        if self.retreat_from is not None:
+            return self._retreat(state)
+        if not self.closing_started and (not self._reachable(state)[self.index] or self.approach_start is None):
             new = self.select(state)
             if new != self.index:
                 self.index, self.approach_start = new, None
@@ -312,34 +362,51 @@ class GraspTeacher:
         along, lateral = float(e[2]), float(np.linalg.norm(e[:2]))
         angle = _angle(G[:3, :3].T @ H[:3, :3])
         obj = state.object_pose[:3, 3]
-
-        if self.retreating and along <= -self.backoff[self.index] + cfg.arrive_tolerance:
-            self.retreating, self.approach_start = False, None
-            self.index = self.select(state)
-            return self.act(state)
-        at_grasp = np.linalg.norm(e) <= cfg.arrive_tolerance and angle <= cfg.arrive_angle
+        if self.closing_started and np.linalg.norm(e) > cfg.hold_distance:
+            self.closing_started, self.waited, self.stops_sent = False, 0, 0  # knocked off the grasp: start over
+        if self.closing_started:
+            return self._close(state, self.hold, q_grasp)
         on_line = (
             lateral <= cfg.line_tolerance
             and angle <= cfg.angle_tolerance
             and -self.backoff[self.index] - cfg.line_tolerance <= along <= cfg.arrive_tolerance
         )
-        if self.retreating:
-            return self._retreat(state, G, along, q_open)
-        if self.closing_started and np.linalg.norm(e) > cfg.hold_distance:
-            self.closing_started, self.waited, self.stops_sent = False, 0, 0  # knocked off the grasp: start over
-        if at_grasp or self.closing_started:
-            if not self.closing_started:  # hold the base where the grasp is now: the object moving under the closing
-                self.closing_started, self.hold = True, G.copy()  # fingers must not be chased
+        at_grasp = np.linalg.norm(e) <= cfg.arrive_tolerance and angle <= cfg.arrive_angle
+        touched_near = on_line and state.touching > 0 and along >= -cfg.contact_distance
+        if at_grasp or touched_near:
+            # hold the base where it is (at the grasp, or where the hand first touched the object near it): the object
+            # moving under the closing fingers must not be chased
+            self.closing_started, self.hold = True, (G if at_grasp else H).copy()
             return self._close(state, self.hold, q_grasp)
         if on_line:
             if self.approach_start is None:
                 self.approach_start = obj.copy()
-            elif np.linalg.norm(obj - self.approach_start) > cfg.push_tolerance and self.retries < cfg.max_retries:
-                self.retreating, self.retries = True, self.retries + 1
-                return self._retreat(state, G, along, q_open)
+            moved = np.linalg.norm(obj - self.approach_start) > cfg.push_tolerance
+            pushed = moved or (cfg.retreat_on_touch and state.touching > 0)
+            if pushed and self.retries < cfg.max_retries:  # touching it early, or moving it: back off and retry
+                self.retreat_from, self.retries = self._palm(H), self.retries + 1
+                self.failed.add(self.index)
+                return self._retreat(state)
             return self._approach(state, G, along, q_open)
         self.approach_start = None
         return self._reach(state, G, q_open)
+
+    def _retreat(self, state) -> TeacherAction:
+        """Straight back along the hand's own approach axis, opening, by the grasp's pre-grasp distance; then the
+        teacher re-selects and reaches again."""
+        cfg, L = self.cfg, self.layout
+        H = self.hand_pose(state)
+        back = np.linalg.norm(self._palm(H) - self.retreat_from)
+        if back >= self.backoff[self.index] - cfg.arrive_tolerance:
+            self.retreat_from, self.approach_start = None, None
+            self.index = self.select(state)
+            return self.act(state)
+        axis = H[:3, 2]
+        target = H.copy()
+        target[:3, 3] -= (
+            min(cfg.margin * L.max_translation / max(np.abs(axis).max(), 1e-9), self.backoff[self.index]) * axis
+        )
+        return self._move(state, target, self.grasps[3][self.index], "retreat", stop=-1.0)
 
     def _approach(self, state, G, along, q_open) -> TeacherAction:
         cfg, L = self.cfg, self.layout
@@ -348,14 +415,11 @@ class GraspTeacher:
         s = min(0.0, along + speed)
         target = G.copy()
         target[:3, 3] = G[:3, 3] + s * G[:3, 2]
-        return self._move(state, target, q_open, "approach", stop=-1.0)
-
-    def _retreat(self, state, G, along, q_open) -> TeacherAction:
-        cfg, L = self.cfg, self.layout
-        s = max(-self.backoff[self.index], along - cfg.margin * L.max_translation)
-        target = G.copy()
-        target[:3, 3] = G[:3, 3] + s * G[:3, 2]
-        return self._move(state, target, q_open, "retreat", stop=-1.0)
+        q_next = q_open
+        if cfg.preshape_distance > 0 and s > -cfg.preshape_distance:  # close part of the way over the last stretch
+            q_goal = q_open + cfg.close_fraction * (self.grasps[1][self.index] - q_open)
+            q_next = q_open + (1.0 + s / cfg.preshape_distance) * cfg.preshape_share * (q_goal - q_open)
+        return self._move(state, target, q_next, "approach", stop=-1.0)
 
     def _close(self, state, G, q_grasp) -> TeacherAction:
         cfg = self.cfg
@@ -381,7 +445,9 @@ class GraspTeacher:
         P = G.copy()
         P[:3, 3] -= self.backoff[self.index] * G[:3, 2]
         c = state.object_pose[:3, 3]
-        p0, p1 = self._palm(H) - c, self._palm(P) - c
+        pivot = self.palm if cfg.reach_pivot == "palm" else self.root_in_hand[:3, 3]
+        p0 = H[:3, :3] @ pivot + H[:3, 3] - c
+        p1 = P[:3, :3] @ pivot + P[:3, 3] - c
         r0, r1 = np.linalg.norm(p0), np.linalg.norm(p1)
         u0, u1 = p0 / max(r0, 1e-9), p1 / max(r1, 1e-9)
         rot = _log(H[:3, :3].T @ P[:3, :3])
@@ -405,7 +471,7 @@ class GraspTeacher:
         for _ in range(4):  # shrink f until the step's root translation and rotation fit their per-coordinate bounds
             target = _pose(H[:3, :3] @ rotvec_to_matrix(f * rot), np.zeros(3))
             r = r0 + min(r_want - r0, m * L.max_translation) if r_want > r0 else r0 + f * (r_want - r0)
-            target[:3, 3] = c + r * _slerp_dir(u0, u1, f) - target[:3, :3] @ self.palm
+            target[:3, 3] = c + r * _slerp_dir(u0, u1, f) - target[:3, :3] @ pivot
             root = target @ self.root_in_hand
             over = max(
                 np.abs(root[:3, 3] - state.root_target[:3, 3]).max() / (m * L.max_translation),
@@ -427,9 +493,11 @@ class GraspTeacher:
         dq = np.clip(np.asarray(q_next) - state.q_target, -m * L.max_joint, m * L.max_joint)
         dq = np.clip(state.q_target + dq, self.lower, self.upper) - state.q_target
         disp = self._key_point_step(state.q_target, dq)
-        big = np.abs(disp).max()
-        if big > m * L.max_keypoint:  # FK is near linear over one step: scale the joint change into the bound
-            dq = dq * (m * L.max_keypoint / big)
+        for _ in range(5):  # FK is near linear over one step: scale the joint change into the key point bound
+            big = np.abs(disp).max()
+            if big <= m * L.max_keypoint:
+                break
+            dq = dq * (0.999 * m * L.max_keypoint / big)
             disp = self._key_point_step(state.q_target, dq)
         env_action = ActionLayout.join_env(dp, dr, dq, [stop])
         policy_action = ActionLayout.join_policy(disp, dp, dr, [stop])
