@@ -37,7 +37,7 @@ def test_hands_show_unknown_hand_fails_cleanly(capsys):
     assert err.startswith("error: unknown hand 'no_such_hand'") and "valid hands" in err
 
 
-@pytest.mark.timeout(900)  # the whole `make demo` (gallery, a demonstration, four policy episodes); ~3 min when alone
+@pytest.mark.timeout(900)  # the whole `make demo` (gallery, teacher GIFs, a demonstration, four policy episodes)
 def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
@@ -48,6 +48,10 @@ def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
         Path(__file__).resolve().parent.parent / "data" / "grasps" / "shadow"
     ).exists():  # the committed grasps: a demonstration GIF too
         assert (tmp_path / "demo_shadow.gif").stat().st_size > 10_000
+        # the teacher reaching and lifting with every hand that has committed grasps, a GIF each
+        for name in SHIPPED:
+            assert (tmp_path / f"teacher_{name}.gif").stat().st_size > 10_000
+        assert "the closed-loop teacher" in text and "lifted it" in text
     from crossgrasp.paths import SHIPPED_POLICY, find_shipped
 
     if (

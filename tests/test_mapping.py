@@ -21,7 +21,7 @@ from crossgrasp.hands import HandKinematics, KeyPointJacobian, load_hand
 from crossgrasp.objects import load_object_set
 
 SHADOW_STORE = GraspStore("data/grasps", "shadow")
-OBJECT = "blob_060"  # a committed Shadow file with 10 grasps
+OBJECT = "blob_060"  # a committed Shadow file with 9 grasps (10 before the re-validation)
 
 
 def _posed(kin: HandKinematics, T: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -116,7 +116,7 @@ def test_mapped_grasps_are_written_like_synthesised_ones_and_a_rerun_skips_them(
     Allegro one), plus the mapping's provenance; an object of which Shadow has no grasps gets no file; a rerun
     redoes nothing."""
     spec = load_hand("allegro")
-    objects = load_object_set("train").subset([OBJECT, "blob_002", "blob_001"])  # 10 Shadow grasps, 0, no file
+    objects = load_object_set("train").subset([OBJECT, "blob_002", "blob_001"])  # Shadow grasps, 0, no file
     store = GraspStore(tmp_path, "allegro")
     select = SynthOptions(grasps_per_object=1, max_rounds=1, max_validate=4)
     opts = MapOptions(select, MapConfig(starts=2, steps=30), "data/grasps")
@@ -129,7 +129,8 @@ def test_mapped_grasps_are_written_like_synthesised_ones_and_a_rerun_skips_them(
     synthesised = GraspStore("data/grasps", "allegro").load("blob_008").meta
     assert set(synthesised) <= set(g.meta)
     assert set(synthesised["options"]) <= set(g.meta["options"])
-    assert g.meta["source"] == "mapped from shadow" and g.meta["mapped_from"]["grasps"] == 10
+    shadow_grasps = len(GraspStore("data/grasps", "shadow").load(OBJECT))  # 9 since the store's re-validation
+    assert g.meta["source"] == "mapped from shadow" and g.meta["mapped_from"]["grasps"] == shadow_grasps
     assert len(g.meta["source_index"]) == len(g.meta["ik_residual_mm"]) == len(g)
     assert g.meta["ik_seconds"] <= g.meta["synth_seconds"] <= g.meta["seconds"]
     again = map_objects(spec, objects, store, opts)

@@ -47,7 +47,7 @@ from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_t
 from crossgrasp.hands import HandKinematics, load_hand  # noqa: F401  (load_hand: used by the docstring example)
 from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 
-__all__ = ["DemoConfig", "DemoPlan", "DemoPlanner", "demo_rollout"]
+__all__ = ["DemoConfig", "DemoPlan", "DemoPlanner", "demo_rollout", "record_step"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -298,6 +298,20 @@ class DemoPlanner:
         return ActionLayout.join_env(dp, dr, dq, [-1.0]), ActionLayout.join_policy(disp, dp, dr, [-1.0])
 
 
+def record_step(env, td, env_action, policy_action, frames: list, on_step=None):
+    """Step `env` with the joint-space `env_action`; append the transition to `frames` with the policy-side action
+    under ``"action"`` and the executed one under ``"env_action"``; returns the stepped TensorDict."""
+    td.set("action", torch.as_tensor(env_action, dtype=torch.float32))
+    td = env.step(td)
+    if on_step is not None:
+        on_step(env)
+    rec = td.clone()
+    rec.set("env_action", rec.get("action"))
+    rec.set("action", torch.as_tensor(policy_action, dtype=torch.float32))
+    frames.append(rec)
+    return td
+
+
 def demo_rollout(
     env,
     planner: DemoPlanner,
@@ -357,14 +371,7 @@ def demo_rollout(
     for k in range(steps):
         pos, quat = base.world.base_target
         env_action, policy_action = planner.actions(plan, k, pos, quat, base.world.q_target)
-        td.set("action", torch.as_tensor(env_action, dtype=torch.float32))
-        td = env.step(td)
-        if on_step is not None:
-            on_step(env)
-        rec = td.clone()
-        rec.set("env_action", rec.get("action"))
-        rec.set("action", torch.as_tensor(policy_action, dtype=torch.float32))
-        frames.append(rec)
+        td = record_step(env, td, env_action, policy_action, frames, on_step)
         if bool(td.get(("next", "done"))):
             break
         td = step_mdp(td)

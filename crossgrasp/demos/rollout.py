@@ -20,7 +20,7 @@ import torch
 from torchrl.envs.utils import step_mdp
 
 from crossgrasp import keys
-from crossgrasp.demos.episodes import DemoConfig, DemoPlanner
+from crossgrasp.demos.episodes import DemoConfig, DemoPlanner, record_step
 from crossgrasp.demos.teacher import GraspTeacher, TeacherState
 from crossgrasp.layout import ActionLayout
 
@@ -119,15 +119,7 @@ def expert_episode(
     frames, phases = [], {}
 
     def step(td, env_action, policy_action):
-        td.set("action", torch.as_tensor(env_action, dtype=torch.float32))
-        td = env.step(td)
-        if on_step is not None:
-            on_step(env)
-        rec = td.clone()
-        rec.set("env_action", rec.get("action"))
-        rec.set("action", torch.as_tensor(policy_action, dtype=torch.float32))
-        frames.append(rec)
-        return td
+        return record_step(env, td, env_action, policy_action, frames, on_step)
 
     K = base.spec.num_fingers
     n_prefix = 0

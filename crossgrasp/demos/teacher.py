@@ -80,6 +80,9 @@ class TeacherConfig:
         arrive_tolerance, arrive_angle: the hand is at the grasp within these.
         track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
         settle_steps: at most this many steps waiting at the grasp for the joints to track.
+        min_settle_steps, still_distance: before the stop, wait at least `min_settle_steps` with the joint targets at
+            the grasp's, until the object moves less than `still_distance` per step (the defaults: off; waiting
+            longer did not lift more, BENCHMARKS.md "Teacher").
         push_tolerance: the object moving this far during the approach (before the closing) sends the hand back to
             the pre-grasp.
         contact_distance: on the approach, a hand touching the object within this of the grasp starts the closing
@@ -116,6 +119,8 @@ class TeacherConfig:
     arrive_angle: float = setting(0.05, gt=0)
     track_tolerance: float = setting(0.05, gt=0)
     settle_steps: int = setting(8, ge=0)
+    min_settle_steps: int = setting(0, ge=0)
+    still_distance: float = setting(1.0, gt=0)
     push_tolerance: float = setting(0.015, gt=0)
     hold_distance: float = setting(0.02, gt=0)
     contact_distance: float = setting(0.015, ge=0)
@@ -236,6 +241,7 @@ class GraspTeacher:
         self.approach_start: np.ndarray | None = None
         self.waited = 0
         self.stops_sent = 0
+        self.last_object: np.ndarray | None = None
         self.closing_started = False
         self.hold: np.ndarray | None = None
 
@@ -430,9 +436,13 @@ class GraspTeacher:
             q_next = np.clip(state.q_target + cfg.squeeze_step * self.closing, self.lower, self.upper)
             self.stops_sent += 1
             return self._move(state, G, q_next, "stop", stop=1.0)
+        obj = state.object_pose[:3, 3]
+        still = self.last_object is None or np.linalg.norm(obj - self.last_object) <= cfg.still_distance
+        self.last_object = obj.copy()
         if there:
             tracked = np.abs(state.q - state.q_target).max() <= cfg.track_tolerance
-            if tracked or self.waited >= cfg.settle_steps:
+            settled = self.waited >= cfg.min_settle_steps and tracked and still
+            if settled or self.waited >= cfg.settle_steps:
                 self.stops_sent = 1
                 return self._move(state, G, q_grasp, "stop", stop=1.0)
             self.waited += 1
