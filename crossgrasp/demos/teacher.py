@@ -52,7 +52,7 @@ import math
 import numpy as np
 import torch
 
-from crossgrasp.config import setting
+from crossgrasp.demos.teacher_config import TeacherConfig
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec
 from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
@@ -60,82 +60,6 @@ from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
 __all__ = ["PHASES", "GraspTeacher", "TeacherAction", "TeacherConfig", "TeacherState"]
 
 PHASES = ("reach", "approach", "retreat", "close", "stop")
-
-
-@dataclasses.dataclass(frozen=True)
-class TeacherConfig:
-    """The teacher's settings (m, rad; per-step bounds are `ActionLayout`'s, used at `margin` x each).
-
-    Attributes:
-        pregrasp_distance: the pre-grasp is the grasp backed off this far along its approach (at least).
-        pregrasp_clearance, max_pregrasp_distance: with the object's mesh given to `reset`, each grasp's pre-grasp is
-            backed off farther (1 cm at a time, at most `max_pregrasp_distance`) until the open hand's surface points
-            clear the object by `pregrasp_clearance`.
-        slow_distance, slow_speed: over the last `slow_distance` of the approach the hand moves at `slow_speed` x the
-            translation bound.
-        open_amounts: the approach's open hand: each closing joint backed off one of these from the grasp's (rad; the
-            first whose approach clears the object, see `sweep_clearance`).
-        sweep_clearance: the open hand swept along the approach must clear the object by this.
-        line_tolerance, angle_tolerance: the palm is on the approach line within this lateral offset and angle.
-        arrive_tolerance, arrive_angle: the hand is at the grasp within these.
-        track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
-        settle_steps: at most this many steps waiting at the grasp for the joints to track.
-        min_settle_steps, still_distance: before the stop, wait at least `min_settle_steps` with the joint targets at
-            the grasp's, until the object moves less than `still_distance` per step (the defaults: off; waiting
-            longer did not lift more, BENCHMARKS.md "Teacher").
-        push_tolerance: the object moving this far during the approach (before the closing) sends the hand back to
-            the pre-grasp.
-        contact_distance: on the approach, a hand touching the object within this of the grasp starts the closing
-            there (a real hand's contact-triggered grasp); touching it farther out sends it back when
-            `retreat_on_touch` (else only moving the object by `push_tolerance` does).
-        hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
-            farther than this from it (then it starts over).
-        max_retries: at most this many such retreats per episode.
-        close_fraction: the closing takes the joints this share of the way from the open pose to the grasp's before
-            the stop (the env's stop then closes the hand on the object, as the lift test does).
-        preshape_distance, preshape_share: over the approach's last `preshape_distance` the joints already close
-            `preshape_share` of that way, in proportion (0: off).
-        swing_clearance, swing_arc: the reach keeps the palm up to `swing_clearance` farther from the object's centre
-            than the pre-grasp while the direction or the orientation is more than `swing_arc` (rad) from the
-            pre-grasp's (in proportion below that), so that the open fingers clear the object as the hand swings.
-        reach_pivot: the point of the hand that the reach swings around the object ("palm": the palm centre; "root":
-            the root link's origin, which the base action moves, so that turning the hand costs no translation).
-        squeeze_step: after a refused stop, the joint targets move this much per step along the closing directions.
-        switch_ratio: re-selecting takes another grasp only if its cost is below this share of the current one's.
-        table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
-        margin: the share of each per-step bound the teacher uses.
-    """
-
-    pregrasp_distance: float = setting(0.06, gt=0)
-    pregrasp_clearance: float = setting(0.03, ge=0)
-    max_pregrasp_distance: float = setting(0.09, gt=0)
-    slow_distance: float = setting(0.02, ge=0)
-    slow_speed: float = setting(0.6, gt=0, le=1)
-    open_amounts: tuple[float, ...] = (0.4, 0.2, 0.0, 0.6)
-    sweep_clearance: float = setting(0.003, ge=0)
-    line_tolerance: float = setting(0.01, gt=0)
-    angle_tolerance: float = setting(0.25, gt=0)
-    arrive_tolerance: float = setting(0.003, gt=0)
-    arrive_angle: float = setting(0.05, gt=0)
-    track_tolerance: float = setting(0.05, gt=0)
-    settle_steps: int = setting(8, ge=0)
-    min_settle_steps: int = setting(0, ge=0)
-    still_distance: float = setting(1.0, gt=0)
-    push_tolerance: float = setting(0.015, gt=0)
-    hold_distance: float = setting(0.02, gt=0)
-    contact_distance: float = setting(0.015, ge=0)
-    retreat_on_touch: bool = False
-    close_fraction: float = setting(1.0, ge=0, le=1)
-    preshape_distance: float = setting(0.04, ge=0)
-    preshape_share: float = setting(1.0, ge=0, le=1)
-    swing_clearance: float = setting(0.05, ge=0)
-    swing_arc: float = setting(0.6, gt=0)
-    reach_pivot: str = setting("palm", choices=("palm", "root"))
-    max_retries: int = setting(2, ge=0)
-    squeeze_step: float = setting(0.025, ge=0)
-    switch_ratio: float = setting(0.7, gt=0, le=1)
-    table_clearance: float = setting(0.005, ge=0)
-    margin: float = setting(1.0, gt=0, le=1)
 
 
 @dataclasses.dataclass
