@@ -51,6 +51,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import rate
 
 from crossgrasp.io import atomic_write_bytes, atomic_write_json
 
@@ -393,13 +394,6 @@ def run_store() -> dict:
 
 
 # -- the report ------------------------------------------------------------------------------------------------------
-def _rate(k: int, n: int) -> dict:
-    from crossgrasp.eval import success_interval
-
-    lo, hi = success_interval(k, n) if n else (0.0, 1.0)
-    return {"k": int(k), "n": int(n), "rate": k / n if n else None, "wilson95": [lo, hi]}
-
-
 def report() -> dict:
     """Summarise every part file into benchmarks/results/lift_test.json."""
     cands = load_candidates()
@@ -424,9 +418,9 @@ def report() -> dict:
             trials = sum(o["trials"] for o in val["objects"].values())
             seconds = sum(o["seconds"] for o in val["objects"].values())
             res["validate"] = {
-                "kept_per_validated": _rate(kept.sum(), len(kept)),
-                "ranks_0_3": _rate(kept[~held].sum(), (~held).sum()),
-                "ranks_4_7_held_out": _rate(kept[held].sum(), held.sum()),
+                "kept_per_validated": rate(kept.sum(), len(kept)),
+                "ranks_0_3": rate(kept[~held].sum(), (~held).sum()),
+                "ranks_4_7_held_out": rate(kept[held].sum(), held.sum()),
                 "trials": trials,
                 "seconds_per_trial": seconds / max(trials, 1),
                 "meta": val["meta"],
@@ -443,11 +437,11 @@ def report() -> dict:
             agree = verdicts.all(1) | ~verdicts.any(1)
             res["repeat"] = {
                 "grasps": len(per),
-                "pass_per_trial": _rate(verdicts.sum(), verdicts.size),
-                "same_verdict_3_of_3_after_other_trials": _rate(agree.sum(), len(agree)),
+                "pass_per_trial": rate(verdicts.sum(), verdicts.size),
+                "same_verdict_3_of_3_after_other_trials": rate(agree.sum(), len(agree)),
                 "failure_modes_round_1": dict(sorted(modes.items(), key=lambda kv: -kv[1])),
-                "past_limit_over_0.01_rad_any": _rate(sum(t["past_limit"] > 0.01 for t in trials), len(trials)),
-                "past_limit_over_0.01_rad_closing": _rate(
+                "past_limit_over_0.01_rad_any": rate(sum(t["past_limit"] > 0.01 for t in trials), len(trials)),
+                "past_limit_over_0.01_rad_closing": rate(
                     sum(t["past_limit_closing"] > 0.01 for t in trials), len(trials)
                 ),
                 "past_limit_median_rad": float(np.median([t["past_limit"] for t in trials])),
@@ -466,11 +460,11 @@ def report() -> dict:
                 bit = np.array([[t["rise"] for t in al[i]] == [t["rise"] for t in per[i]] for i in ids])
                 res["alone"] = {
                     "grasps": len(ids),
-                    "same_verdict_3_of_3_alone": _rate(a_same.sum(), len(ids)),
-                    "same_verdict_3_of_3_after_other_trials": _rate((s.all(1) | ~s.any(1)).sum(), len(ids)),
-                    "same_verdict_alone_and_after_6_of_6": _rate(all_same.sum(), len(ids)),
-                    "same_rise_alone_and_after_bitwise": _rate(bit.sum(), len(ids)),
-                    "pass_per_trial_alone": _rate(a.sum(), a.size),
+                    "same_verdict_3_of_3_alone": rate(a_same.sum(), len(ids)),
+                    "same_verdict_3_of_3_after_other_trials": rate((s.all(1) | ~s.any(1)).sum(), len(ids)),
+                    "same_verdict_alone_and_after_6_of_6": rate(all_same.sum(), len(ids)),
+                    "same_rise_alone_and_after_bitwise": rate(bit.sum(), len(ids)),
+                    "pass_per_trial_alone": rate(a.sum(), a.size),
                     "meta": alone["meta"],
                 }
         out[setting] = res
@@ -486,9 +480,9 @@ def report() -> dict:
                 modes[t["mode"]] = modes.get(t["mode"], 0) + 1
             table[name] = {
                 "changes": SWEEP[name],
-                "kept_per_trial": _rate(kept.sum(), len(kept)),
-                "ranks_0_3": _rate(kept[~held].sum(), (~held).sum()),
-                "ranks_4_7_held_out": _rate(kept[held].sum(), held.sum()),
+                "kept_per_trial": rate(kept.sum(), len(kept)),
+                "ranks_0_3": rate(kept[~held].sum(), (~held).sum()),
+                "ranks_4_7_held_out": rate(kept[held].sum(), held.sum()),
                 "modes": dict(sorted(modes.items(), key=lambda kv: -kv[1])),
             }
         out["sweep"] = {"one_trial_per_candidate": table, "meta": sw["meta"]}
@@ -497,7 +491,7 @@ def report() -> dict:
         out["store"] = {"meta": st["meta"]}
         for setting in SETTINGS:
             kept = [c["kept"] for o in st["objects"].values() for c in o[setting]]
-            out["store"][setting] = {"kept_again": _rate(sum(kept), len(kept))}
+            out["store"][setting] = {"kept_again": rate(sum(kept), len(kept))}
     atomic_write_json(SUMMARY, out)
     return out
 

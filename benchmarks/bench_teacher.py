@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import machine_info
+from common import machine_info, rate
 
 from crossgrasp.io import atomic_write_json
 
@@ -109,13 +109,6 @@ def run(
         env.close()
 
 
-def _rate(k: int, n: int) -> dict:
-    from crossgrasp.eval import success_interval
-
-    lo, hi = success_interval(k, n) if n else (0.0, 1.0)
-    return {"k": int(k), "n": int(n), "rate": k / n if n else None, "wilson95": [lo, hi]}
-
-
 def report(parts: Path = PARTS, summary: Path = SUMMARY) -> dict:
     out: dict = {}
     for path in sorted(parts.glob("*.json")):
@@ -127,9 +120,9 @@ def report(parts: Path = PARTS, summary: Path = SUMMARY) -> dict:
         for e in eps:
             ends[e["ended"]] = ends.get(e["ended"], 0) + 1
         out.setdefault(hand, {})[mode] = {
-            "success": _rate(sum(e["success"] for e in eps), len(eps)),
-            "stopped": _rate(len(stopped), len(eps)),
-            "success_when_stopped": _rate(sum(e["success"] for e in stopped), len(stopped)),
+            "success": rate(sum(e["success"] for e in eps), len(eps)),
+            "stopped": rate(len(stopped), len(eps)),
+            "success_when_stopped": rate(sum(e["success"] for e in stopped), len(stopped)),
             "ended": ends,
             "mean_steps": float(np.mean([e["steps"] for e in eps])) if eps else None,
             "objects": len({e["object"] for e in eps}),

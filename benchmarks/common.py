@@ -47,3 +47,11 @@ def report(meta: dict, name: str, rows: list[dict], cols: Sequence[tuple[str, st
     print("|" + "---|" * len(cols))
     for r in rows:
         print("| " + " | ".join(fmt.format(r[k]) for k, _, fmt in cols) + " |")
+
+
+def rate(k: int, n: int) -> dict:
+    """A success count as {k, n, rate, wilson95} (the Wilson 95 % interval; (0, 1) with no episodes)."""
+    from crossgrasp.eval import success_interval
+
+    lo, hi = success_interval(k, n) if n else (0.0, 1.0)
+    return {"k": int(k), "n": int(n), "rate": k / n if n else None, "wilson95": [lo, hi]}
