@@ -92,7 +92,7 @@ def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
         env.set_seed(0)
         env.reset()
         state = TeacherState.from_env(env)
-        i = teacher.reset(store.load(env.object_name), state, env._asset.query())
+        i = teacher.reset(store.load(env.object_name), state, env.object_query)
         G = teacher.grasp_pose(state)
         off = G.copy()
         off[:3, 3] += -0.05 * G[:3, 2] + 0.04 * G[:3, 0]  # 5 cm back and 4 cm sideways

@@ -387,6 +387,11 @@ class GraspEnv(EnvBase):
         """The current episode's object."""
         return getattr(self, "_object_name", None)
 
+    @property
+    def object_query(self):
+        """The current episode's object mesh queries (`MeshQuery`, object frame), or None before the first reset."""
+        return getattr(self, "_query", None)
+
     def close(self, *, raise_if_closed: bool = False) -> None:
         """Release the PyBullet world; safe to call twice."""
         world = getattr(self, "world", None)
