@@ -153,3 +153,84 @@ def test_bad_use_is_refused():
             teacher.reset((np.zeros((0, 4, 4)), np.zeros((0, spec.dof))), state)
     finally:
         env.close()
+
+
+def _step(env, a):
+    return env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))["next"]
+
+
+def test_the_lookahead_leaves_the_episode_where_it_was():
+    """`GraspEnv.lookahead_stop` simulates a stop (close, squeeze, lift) and puts the world back: the object, the
+    targets and the step count are as before, and the episode goes on from there."""
+    spec, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        obj0, targets0, left0 = env.world.object_pose(), env.world.base_target, env.steps_left
+        verdict = env.lookahead_stop(np.zeros(ACTION_LAYOUT.env_dim(spec.dof)))
+        obj1, targets1 = env.world.object_pose(), env.world.base_target
+        nxt = env.step(TensorDict({"action": torch.zeros(ACTION_LAYOUT.env_dim(spec.dof))}, []))["next"]
+    finally:
+        env.close()
+    assert verdict is False  # a stop from the start, 20 cm away, lifts nothing
+    assert np.allclose(obj0[0], obj1[0], atol=1e-9) and np.allclose(targets0[0], targets1[0])
+    assert left0 == 200 and not bool(nxt["done"]) and int(nxt["step_count"]) == 1
+
+
+def test_a_failing_lookahead_gives_the_grasp_up_and_the_teacher_tries_another():
+    """With a probe that always says "it would drop", the teacher never stops while it may retry: it opens the
+    fingers with the base held, backs off, and re-selects another grasp; with no retry left it stops anyway."""
+    from crossgrasp.demos.teacher_config import TeacherConfig
+
+    from crossgrasp.envs import EnvConfig
+
+    spec = load_hand(CASES[0][0])
+    objects = load_object_set("smoke").subset([CASES[0][1]])
+    env = GraspEnv(hand=spec, objects=objects, seed=0, config=EnvConfig(max_steps=400))
+    teacher = GraspTeacher(spec, TeacherConfig(lookahead=True, max_retries=1, retry_steps=0))
+    calls = []
+    try:
+        env.set_seed(1)
+        env.reset()
+        first = teacher.reset(
+            GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env), env.object_query,
+            probe=lambda action: calls.append(action) or False,
+        )  # fmt: skip
+        phases, actions, grasps = [], [], []
+        for _ in range(400):
+            a = teacher.act(TeacherState.from_env(env))
+            phases.append(a.phase), actions.append(a.env_action), grasps.append(a.grasp)
+            if a.phase == "stop" or bool(_step(env, a)["done"]):
+                break
+    finally:
+        env.close()
+    assert len(calls) == 1 and calls[0].shape == (ACTION_LAYOUT.env_dim(spec.dof),) and calls[0][-1] == 1.0
+    k = phases.index("retreat")
+    assert phases[k - 1] == "close" and first in teacher.failed
+    dp, dr, dq, _ = ActionLayout.split_env(actions[k], spec.dof)
+    assert np.allclose(dp, 0) and np.allclose(dr, 0) and float(dq @ teacher.closing) < 0  # opening first, base held
+    assert grasps[-1] != first and phases[-1] == "stop", phases  # another grasp, stopped (no retry left)
+
+
+def test_the_reach_steps_away_from_an_object_it_would_touch():
+    """With `reach_clearance` wider than the hand is from the object, every reach step is judged too close: the
+    palm moves away from the object's centre instead of toward the pre-grasp."""
+    from crossgrasp.demos.teacher_config import TeacherConfig
+
+    spec, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        moves = {}
+        for clearance in (0.0, 1.0):
+            teacher = GraspTeacher(spec, TeacherConfig(reach_clearance=clearance))
+            teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), state, env.object_query)
+            a = teacher.act(state)
+            palm = teacher._palm(teacher.hand_pose(state))
+            out = (palm - state.object_pose[:3, 3]) / np.linalg.norm(palm - state.object_pose[:3, 3])
+            moves[clearance] = (a.phase, float(ActionLayout.split_env(a.env_action, spec.dof)[0] @ out))
+    finally:
+        env.close()
+    assert moves[1.0][0] == "reach" and moves[1.0][1] > 0.5 * ACTION_LAYOUT.max_translation
+    assert moves[0.0][1] < moves[1.0][1]

@@ -37,7 +37,8 @@ class TeacherExpert:
 
     def start(self, env, grasps) -> int:
         base = getattr(env, "base_env", env)
-        return self.teacher.reset(grasps, TeacherState.from_env(env), base.object_query)
+        probe = base.lookahead_stop if self.teacher.cfg.lookahead else None
+        return self.teacher.reset(grasps, TeacherState.from_env(env), base.object_query, probe)
 
     def act(self, env) -> tuple[np.ndarray, np.ndarray, str]:
         a = self.teacher.act(TeacherState.from_env(env))

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -71,6 +72,7 @@ class TeacherState:
         root_target: (4, 4) the hand's root link target (the env's actions move it).
         q_target: (C,) joint targets; q: (C,) measured joints.
         touching: how many of the hand's links touch the object.
+        steps_left: the steps the episode has left (None: unbounded).
     """
 
     object_pose: np.ndarray
@@ -78,16 +80,18 @@ class TeacherState:
     q_target: np.ndarray
     q: np.ndarray
     touching: int = 0
+    steps_left: int | None = None
 
     @classmethod
     def from_env(cls, env) -> TeacherState:
         """The state of a `GraspEnv` (or a `TransformedEnv` over one)."""
-        world = getattr(env, "base_env", env).world
+        base = getattr(env, "base_env", env)
+        world = base.world
         obj_pos, obj_quat = world.object_pose()
         pos, quat = world.base_target
         return cls(_pose(quat_to_matrix(obj_quat), obj_pos), _pose(quat_to_matrix(quat), pos),
                    np.array(world.q_target, dtype=np.float64), np.asarray(world.hand.joint_positions(), np.float64),
-                   len(world.touching_links()))  # fmt: skip
+                   len(world.touching_links()), base.steps_left)  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -153,7 +157,7 @@ class GraspTeacher:
         self.palm = self.kin.palm_centre.double().numpy()
         self.root_in_hand = self.kin.root_in_hand.double().numpy()
         self.hand_in_root = np.linalg.inv(self.root_in_hand)
-        self.grasps = None
+        self.grasps, self.query, self.probe = None, None, None
         self.index = -1
         self._reset_memory()
 
@@ -168,10 +172,13 @@ class GraspTeacher:
         self.last_object: np.ndarray | None = None
         self.closing_started = False
         self.hold: np.ndarray | None = None
+        self.releasing = False  # retreating from a closed hand: open the fingers before the base moves
 
-    def reset(self, grasps, state: TeacherState, query=None) -> int:
+    def reset(self, grasps, state: TeacherState, query=None, probe: Callable[[np.ndarray], bool] | None = None) -> int:
         """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints)); returns the
-        chosen grasp's index. `query`: the object's `MeshQuery` (object frame), for pre-grasps that clear it."""
+        chosen grasp's index. `query`: the object's `MeshQuery` (object frame), for pre-grasps that clear it.
+        `probe`: with `lookahead`, called with the stop's env action before each stop: whether that stop would lift
+        (`GraspEnv.lookahead_stop`)."""
         poses, q = (grasps.hand_pose, grasps.q) if hasattr(grasps, "hand_pose") else grasps
         poses, q = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4), np.asarray(q, dtype=np.float64)
         if len(q) == 0:
@@ -181,6 +188,7 @@ class GraspTeacher:
             points = self.kin.surface_points(torch.as_tensor(q)).numpy()  # (N, P, 3), hand frame
         q_open, self.backoff = self._approach_poses(poses, q, query)
         self.grasps = (poses, q, points, q_open)
+        self.probe, self.query = probe, query
         self._reset_memory()
         self.index = -1
         self.index = self.select(state)
@@ -306,7 +314,7 @@ class GraspTeacher:
         if at_grasp or touched_near:
             # hold the base where it is (at the grasp, or where the hand first touched the object near it): the object
             # moving under the closing fingers must not be chased
-            self.closing_started, self.hold = True, (G if at_grasp else H).copy()
+            self.closing_started, self.hold = True, (G if at_grasp or cfg.close_at == "grasp" else H).copy()
             return self._close(state, self.hold, q_grasp)
         if on_line:
             if self.approach_start is None:
@@ -321,11 +329,30 @@ class GraspTeacher:
         self.approach_start = None
         return self._reach(state, G, q_open)
 
+    def _may_retry(self, state: TeacherState) -> bool:
+        """Whether a retreat and another grasp fit: retries left, and `retry_steps` left in the episode."""
+        time_left = state.steps_left is None or state.steps_left >= self.cfg.retry_steps
+        return self.retries < self.cfg.max_retries and time_left
+
+    def _give_up(self, state: TeacherState) -> TeacherAction:
+        """Abandon the closing grasp: open the fingers, then retreat and re-select (the grasp is tried last)."""
+        self.failed.add(self.index)
+        self.closing_started, self.waited, self.stops_sent, self.hold = False, 0, 0, None
+        self.retreat_from, self.retries, self.releasing = self._palm(self.hand_pose(state)), self.retries + 1, True
+        return self._retreat(state)
+
     def _retreat(self, state) -> TeacherAction:
         """Straight back along the hand's own approach axis, opening, by the grasp's pre-grasp distance; then the
-        teacher re-selects and reaches again."""
+        teacher re-selects and reaches again. From a closed hand (`_give_up`) the fingers open first, the base
+        holding, so that they do not drag the object along."""
         cfg, L = self.cfg, self.layout
         H = self.hand_pose(state)
+        q_open = self.grasps[3][self.index]
+        if self.releasing:
+            if np.abs(state.q_target - q_open).max() > cfg.release_tolerance:
+                self.retreat_from = self._palm(H)
+                return self._move(state, H, q_open, "retreat", stop=-1.0)
+            self.releasing = False
         back = np.linalg.norm(self._palm(H) - self.retreat_from)
         if back >= self.backoff[self.index] - cfg.arrive_tolerance:
             self.retreat_from, self.approach_start = None, None
@@ -367,8 +394,12 @@ class GraspTeacher:
             tracked = np.abs(state.q - state.q_target).max() <= cfg.track_tolerance
             settled = self.waited >= cfg.min_settle_steps and tracked and still
             if settled or self.waited >= cfg.settle_steps:
+                action = self._move(state, G, q_grasp, "stop", stop=1.0)
+                look = cfg.lookahead and self.probe is not None and self._may_retry(state)
+                if look and not self.probe(action.env_action):
+                    return self._give_up(state)  # the lift would fail from here: back off, try another grasp
                 self.stops_sent = 1
-                return self._move(state, G, q_grasp, "stop", stop=1.0)
+                return action
             self.waited += 1
         return self._move(state, G, q_grasp, "close", stop=-1.0)
 
@@ -415,7 +446,38 @@ class GraspTeacher:
                 break
             f /= over
         q_next = state.q_target + f * (q_open - state.q_target)
+        if self.query is not None and cfg.reach_clearance > 0:
+            target = self._clear_step(state, H, target, q_next, u0, pivot)
         return self._move(state, target, q_next, "reach", stop=-1.0)
+
+    def _clear_step(self, state, H, target, q_next, u0, pivot) -> np.ndarray:
+        """The reach step kept `reach_clearance` clear of the object and above the table: a step that would bring the
+        hand's surface points closer to the object goes away from the object's centre instead (turning on only where
+        that stays clear); a step that would take a point below the table is raised to it."""
+        cfg, L, m = self.cfg, self.layout, self.cfg.margin
+        near, low = self._clearance(state, target, q_next)
+        if near < cfg.reach_clearance:
+            out = H.copy()
+            out[:3, 3] += 2 * m * L.max_translation * u0
+            turned = out.copy()
+            turned[:3, :3] = target[:3, :3]
+            turned[:3, 3] = out[:3, 3] + (H[:3, :3] - target[:3, :3]) @ pivot
+            target = turned if self._clearance(state, turned, q_next)[0] >= cfg.reach_clearance else out
+            low = self._clearance(state, target, q_next)[1]
+        if low < -cfg.table_clearance:
+            target = target.copy()
+            target[2, 3] += -cfg.table_clearance - low
+        return target
+
+    def _clearance(self, state: TeacherState, hand_target: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+        """(the least distance (m) of the hand's surface points at (hand frame pose, joints) to the object's mesh where
+        it is now, the lowest point's height above the table)."""
+        with torch.no_grad():
+            pts = self.kin.surface_points(torch.as_tensor(q[None])).numpy()[0]
+        world = pts @ hand_target[:3, :3].T + hand_target[:3, 3]
+        O = state.object_pose
+        local = (world - O[:3, 3]) @ O[:3, :3]
+        return float(self.query.unsigned_distance(local).min()), float(world[:, 2].min())
 
     # -- actions -----------------------------------------------------------------------------------------------------
     def _move(self, state, hand_target, q_next, phase, *, stop: float) -> TeacherAction:

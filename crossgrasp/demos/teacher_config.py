@@ -38,6 +38,13 @@ class TeacherConfig:
         hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
             farther than this from it (then it starts over).
         max_retries: at most this many such retreats per episode.
+        close_at: where the base holds while the fingers close after a touch near the grasp: "touch" (where the hand
+            touched) or "grasp" (it goes on to the grasp's pose of that moment, within the step bounds).
+        lookahead: before each stop, ask the episode's probe (`GraspEnv.lookahead_stop`, a privileged simulation of the
+            stop's close, squeeze and lift) whether it would lift; if not, open the fingers, back off and try another
+            grasp (a retry, while `max_retries` and `retry_steps` allow; else stop anyway).
+        retry_steps: a retry needs at least this many steps left in the episode.
+        release_tolerance: giving a grasp up, the fingers open to within this (rad) before the base backs off.
         close_fraction: the closing takes the joints this share of the way from the open pose to the grasp's before
             the stop (the env's stop then closes the hand on the object, as the lift test does).
         preshape_distance, preshape_share: over the approach's last `preshape_distance` the joints already close
@@ -47,6 +54,9 @@ class TeacherConfig:
             pre-grasp's (in proportion below that), so that the open fingers clear the object as the hand swings.
         reach_pivot: the point of the hand that the reach swings around the object ("palm": the palm centre; "root":
             the root link's origin, which the base action moves, so that turning the hand costs no translation).
+        reach_clearance: with the object's mesh, a reach step that would bring the hand's surface points within this
+            of the object moves the hand away from the object's centre instead, and one that would take a point
+            more than `table_clearance` below the table is raised (0: both off).
         squeeze_step: after a refused stop, the joint targets move this much per step along the closing directions.
         switch_ratio: re-selecting takes another grasp only if its cost is below this share of the current one's.
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
@@ -72,12 +82,17 @@ class TeacherConfig:
     hold_distance: float = setting(0.02, gt=0)
     contact_distance: float = setting(0.015, ge=0)
     retreat_on_touch: bool = False
+    close_at: str = setting("touch", choices=("touch", "grasp"))
+    lookahead: bool = False
+    retry_steps: int = setting(60, ge=0)
+    release_tolerance: float = setting(0.1, gt=0)
     close_fraction: float = setting(1.0, ge=0, le=1)
     preshape_distance: float = setting(0.04, ge=0)
     preshape_share: float = setting(1.0, ge=0, le=1)
     swing_clearance: float = setting(0.05, ge=0)
     swing_arc: float = setting(0.6, gt=0)
     reach_pivot: str = setting("palm", choices=("palm", "root"))
+    reach_clearance: float = setting(0.0, ge=0)
     max_retries: int = setting(2, ge=0)
     squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)

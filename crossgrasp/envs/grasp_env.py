@@ -392,6 +392,40 @@ class GraspEnv(EnvBase):
         """The current episode's object mesh queries (`MeshQuery`, object frame), or None before the first reset."""
         return getattr(self, "_query", None)
 
+    def lookahead_stop(self, action=None) -> bool:
+        """Privileged look-ahead: whether a stop now would pass the lift test, the world put back as it was after.
+
+        Simulates the env's stop step: `action` (an env action; its base and joint changes, default none) is applied
+        and stepped, then the stop's close, squeeze and lift run. The episode is not advanced and no random draw is
+        used. The world is restored (contact caches flushed, `GraspWorld.restore_state`) both before the simulation
+        and after it, so that the step that follows starts from the state the look-ahead started from: a stop taken
+        with the same action then gives the look-ahead's verdict."""
+        if self._asset is None:
+            raise RuntimeError("GraspEnv.lookahead_stop before reset: call env.reset() first")
+        w = self.world
+        snapshot = w.save_state()
+        try:
+            w.restore_state(snapshot)
+            if action is not None:
+                a = np.asarray(action, dtype=np.float64).reshape(-1)
+                high = self.action_spec.space.high.double().numpy()
+                dp, dr, dq, _ = self.layout.split_env(np.clip(a, -high, high), self.spec.dof)
+                w.apply_delta(dp, dr, dq)
+                w.step()
+                if w.object_lost() is not None:
+                    return False
+            touched = w.close_hand(self._closing)
+            result = w.lift(self._closing, touched)
+            return bool(result.success and w.object_lost() is None)
+        finally:
+            w.restore_state(snapshot)
+            w.discard_state(snapshot)
+
+    @property
+    def steps_left(self) -> int:
+        """The steps the current episode has left before it is truncated."""
+        return self.cfg.max_steps - self._step_count
+
     def close(self, *, raise_if_closed: bool = False) -> None:
         """Release the PyBullet world; safe to call twice."""
         world = getattr(self, "world", None)

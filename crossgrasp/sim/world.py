@@ -433,6 +433,10 @@ class GraspWorld:
         self.client.restoreState(stateId=state.state_id)
         self.set_targets(*state.base_target, state.q_target)
 
+    def discard_state(self, state: WorldState) -> None:
+        """Free a snapshot taken by `save_state` (PyBullet keeps every saved state until removed)."""
+        self.client.removeState(state.state_id)
+
     def _flush_contacts(self) -> None:
         """Empty PyBullet's contact caches: the object and the hand far apart (from each other and the table), then
         one collision pass drops their pairs, with the pairs' contact points and warm-start impulses (restoreState
