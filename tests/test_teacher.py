@@ -18,7 +18,8 @@ from tensordict import TensorDict
 from crossgrasp.demos.rollout import OpenLoopExpert, TeacherExpert, expert_episode, random_prefix
 from crossgrasp.demos.store import GraspStore
 from crossgrasp.demos.teacher import GraspTeacher, TeacherState
-from crossgrasp.envs import GraspEnv
+from crossgrasp.demos.teacher_config import TeacherConfig
+from crossgrasp.envs import EnvConfig, GraspEnv
 from crossgrasp.geometry.rotations import matrix_to_quat
 from crossgrasp.hands import load_hand
 from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
@@ -180,10 +181,6 @@ def test_the_lookahead_leaves_the_episode_where_it_was():
 def test_a_failing_lookahead_gives_the_grasp_up_and_the_teacher_tries_another():
     """With a probe that always says "it would drop", the teacher never stops while it may retry: it opens the
     fingers with the base held, backs off, and re-selects another grasp; with no retry left it stops anyway."""
-    from crossgrasp.demos.teacher_config import TeacherConfig
-
-    from crossgrasp.envs import EnvConfig
-
     spec = load_hand(CASES[0][0])
     objects = load_object_set("smoke").subset([CASES[0][1]])
     env = GraspEnv(hand=spec, objects=objects, seed=0, config=EnvConfig(max_steps=400))
@@ -215,8 +212,6 @@ def test_a_failing_lookahead_gives_the_grasp_up_and_the_teacher_tries_another():
 def test_the_reach_steps_away_from_an_object_it_would_touch():
     """With `reach_clearance` wider than the hand is from the object, every reach step is judged too close: the
     palm moves away from the object's centre instead of toward the pre-grasp."""
-    from crossgrasp.demos.teacher_config import TeacherConfig
-
     spec, env = _env(*CASES[0])
     try:
         env.set_seed(0)
