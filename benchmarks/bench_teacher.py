@@ -6,7 +6,7 @@
 
 Modes, each on the same episodes: seeds 1000 .. 1000 + N - 1 of GraspEnv over the hand's training objects that have
 grasps in its store (data/grasps/<hand>); the env draws the object and the start from the seed, as in training. The
-teacher's defaults were chosen on Shadow seeds 0-99, so the reported seeds are others.
+teacher's defaults were chosen on seeds 0-99 (Shadow) and 0-59 (Schunk SVH), so the reported seeds are others.
 - teacher: `GraspTeacher` (crossgrasp.demos.teacher) from the reset to the end;
 - open_loop: the paper's interpolated demonstration (`DemoPlanner`), planned once at the reset toward the grasp the
   teacher chooses there;

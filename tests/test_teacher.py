@@ -229,3 +229,31 @@ def test_the_reach_steps_away_from_an_object_it_would_touch():
         env.close()
     assert moves[1.0][0] == "reach" and moves[1.0][1] > 0.5 * ACTION_LAYOUT.max_translation
     assert moves[0.0][1] < moves[1.0][1]
+
+
+def test_a_failing_lookahead_first_presses_in_and_asks_again():
+    """`lookahead_presses`: a stop the probe says would drop is not given up at once: the base presses further along
+    the approach, the fingers close one squeeze step beyond the grasp, and the stop is asked about again."""
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec, TeacherConfig(lookahead=True, lookahead_presses=1, retry_steps=1000))
+    verdicts = iter([False, True])
+    try:
+        env.set_seed(1)
+        env.reset()
+        first = teacher.reset(
+            GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env), env.object_query,
+            probe=lambda action: next(verdicts),
+        )  # fmt: skip
+        phases, holds = [], []
+        for _ in range(200):
+            a = teacher.act(TeacherState.from_env(env))
+            phases.append(a.phase)
+            holds.append(None if teacher.hold is None else teacher.hold.copy())
+            if a.phase == "stop" or bool(_step(env, a)["done"]):
+                break
+    finally:
+        env.close()
+    assert phases[-1] == "stop" and "retreat" not in phases and teacher.index == first and teacher.presses == 1
+    closing = [h for h, p in zip(holds, phases, strict=True) if p == "close"]
+    pushed = closing[-1][:3, 3] - closing[0][:3, 3]
+    assert np.isclose(pushed @ closing[0][:3, 2], teacher.cfg.press_distance)  # pressed in along the approach

@@ -13,7 +13,9 @@ poses in the object's frame, joints), so it labels any state, its own or another
 2. **reach** (off the approach line): the palm centre swings around the object's centre toward P's on a sphere (its
    direction along the great circle, its distance linearly, kept up to `swing_clearance` wider while far from P; a
    palm closer to the object than P first backs away radially), the orientation turns toward G's and the joints open,
-   all by the same share of what is left (the largest the per-step bounds allow), so that they arrive together;
+   all by the same share of what is left (the largest the per-step bounds allow), so that they arrive together; a
+   step that would bring the hand within `reach_clearance` of the object steps away from it instead, and one that
+   would take it below the table is raised;
 3. **approach** (on the line: lateral offset <= `line_tolerance`, angle <= `angle_tolerance`): straight along the
    approach axis, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the lateral offset and
    the angle on the way; over the last `preshape_distance` the fingers close toward the grasp's joints in proportion
@@ -23,13 +25,16 @@ poses in the object's frame, joints), so it labels any state, its own or another
    `max_retries` times);
 4. **close** (at the grasp within `arrive_tolerance` / `arrive_angle`, or touching the object within
    `contact_distance` of it): the joints go to the grasp's (within the joint and key point bounds) while the base
-   holds its pose of the moment the closing began (following the object there would chase what the closing fingers
-   push; a palm knocked more than `hold_distance` off the grasp starts over); once the joint targets are there and
-   the measured joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1. When
-   the env refuses the stop (too few components in contact) the fingers squeeze on along their closing directions,
-   stop still 1.
+   goes on to the grasp's pose of the moment the closing began and holds it there (`close_at` "grasp"; "touch": where
+   the hand touched). Following the object during the closing would chase what the closing fingers push; a palm
+   knocked more than `hold_distance` off the grasp starts over. Once the joint targets are there and the measured
+   joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1; with `lookahead`
+   the stop is first simulated (`GraspEnv.lookahead_stop`) and a grasp that would drop is given up (fingers open,
+   back off, another grasp). When the env refuses the stop (too few components in contact) the fingers squeeze on
+   along their closing directions, stop still 1.
 
-The defaults were chosen on Shadow episodes from the env's starts, seeds 0-99 (BENCHMARKS.md, "Teacher").
+The defaults were chosen on episodes from the env's starts, seeds 0-99 (Shadow) and 0-59 (Schunk SVH) (BENCHMARKS.md,
+"Teacher"); the reported rates are on seeds 1000 on.
 
 Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
 action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]
@@ -173,6 +178,7 @@ class GraspTeacher:
         self.closing_started = False
         self.hold: np.ndarray | None = None
         self.releasing = False  # retreating from a closed hand: open the fingers before the base moves
+        self.presses = self.pressed = 0  # look-ahead: presses tried on this episode / on the grasp being closed
 
     def reset(self, grasps, state: TeacherState, query=None, probe: Callable[[np.ndarray], bool] | None = None) -> int:
         """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints)); returns the
@@ -301,7 +307,12 @@ class GraspTeacher:
         angle = _angle(G[:3, :3].T @ H[:3, :3])
         obj = state.object_pose[:3, 3]
         if self.closing_started and np.linalg.norm(e) > cfg.hold_distance:
-            self.closing_started, self.waited, self.stops_sent = False, 0, 0  # knocked off the grasp: start over
+            self.closing_started, self.waited, self.stops_sent, self.pressed = (
+                False,
+                0,
+                0,
+                0,
+            )  # knocked off the grasp: start over
         if self.closing_started:
             return self._close(state, self.hold, q_grasp)
         on_line = (
@@ -337,7 +348,7 @@ class GraspTeacher:
     def _give_up(self, state: TeacherState) -> TeacherAction:
         """Abandon the closing grasp: open the fingers, then retreat and re-select (the grasp is tried last)."""
         self.failed.add(self.index)
-        self.closing_started, self.waited, self.stops_sent, self.hold = False, 0, 0, None
+        self.closing_started, self.waited, self.stops_sent, self.hold, self.pressed = False, 0, 0, None, 0
         self.retreat_from, self.retries, self.releasing = self._palm(self.hand_pose(state)), self.retries + 1, True
         return self._retreat(state)
 
@@ -382,6 +393,7 @@ class GraspTeacher:
         cfg = self.cfg
         q_open = self.grasps[3][self.index]
         q_grasp = q_open + cfg.close_fraction * (q_grasp - q_open)
+        q_grasp = np.clip(q_grasp + self.pressed * cfg.squeeze_step * self.closing, self.lower, self.upper)
         there = np.abs(state.q_target - q_grasp).max() <= 1e-6
         if self.stops_sent:  # the env refused the stop: squeeze on
             q_next = np.clip(state.q_target + cfg.squeeze_step * self.closing, self.lower, self.upper)
@@ -395,9 +407,17 @@ class GraspTeacher:
             settled = self.waited >= cfg.min_settle_steps and tracked and still
             if settled or self.waited >= cfg.settle_steps:
                 action = self._move(state, G, q_grasp, "stop", stop=1.0)
-                look = cfg.lookahead and self.probe is not None and self._may_retry(state)
-                if look and not self.probe(action.env_action):
-                    return self._give_up(state)  # the lift would fail from here: back off, try another grasp
+                options = self.presses < cfg.lookahead_presses or self._may_retry(state)
+                if cfg.lookahead and self.probe is not None and options and not self.probe(action.env_action):
+                    # the lift would fail from here: press in and close on a little and ask again, then try another
+                    # grasp while steps allow (with neither left, it stops without asking)
+                    if self.presses < cfg.lookahead_presses:
+                        self.presses, self.pressed, self.waited = self.presses + 1, self.pressed + 1, 0
+                        self.hold = self.hold.copy()
+                        self.hold[:3, 3] += cfg.press_distance * self.hold[:3, 2]
+                        return self._close(state, self.hold, self.grasps[1][self.index])
+                    if self._may_retry(state):
+                        return self._give_up(state)
                 self.stops_sent = 1
                 return action
             self.waited += 1

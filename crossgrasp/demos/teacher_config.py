@@ -44,6 +44,9 @@ class TeacherConfig:
             stop's close, squeeze and lift) whether it would lift; if not, open the fingers, back off and try another
             grasp (a retry, while `max_retries` and `retry_steps` allow; else stop anyway).
         retry_steps: a retry needs at least this many steps left in the episode.
+        lookahead_presses, press_distance: before giving a grasp up, at most this many times per episode the base
+            presses `press_distance` further along the approach and the fingers close one `squeeze_step` further,
+            then the stop is simulated again.
         release_tolerance: giving a grasp up, the fingers open to within this (rad) before the base backs off.
         close_fraction: the closing takes the joints this share of the way from the open pose to the grasp's before
             the stop (the env's stop then closes the hand on the object, as the lift test does).
@@ -82,9 +85,11 @@ class TeacherConfig:
     hold_distance: float = setting(0.02, gt=0)
     contact_distance: float = setting(0.015, ge=0)
     retreat_on_touch: bool = False
-    close_at: str = setting("touch", choices=("touch", "grasp"))
+    close_at: str = setting("grasp", choices=("touch", "grasp"))
     lookahead: bool = False
     retry_steps: int = setting(60, ge=0)
+    lookahead_presses: int = setting(0, ge=0)
+    press_distance: float = setting(0.003, ge=0)
     release_tolerance: float = setting(0.1, gt=0)
     close_fraction: float = setting(1.0, ge=0, le=1)
     preshape_distance: float = setting(0.04, ge=0)
@@ -92,7 +97,7 @@ class TeacherConfig:
     swing_clearance: float = setting(0.05, ge=0)
     swing_arc: float = setting(0.6, gt=0)
     reach_pivot: str = setting("palm", choices=("palm", "root"))
-    reach_clearance: float = setting(0.0, ge=0)
+    reach_clearance: float = setting(0.01, ge=0)
     max_retries: int = setting(2, ge=0)
     squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)
