@@ -257,3 +257,21 @@ def test_a_failing_lookahead_first_presses_in_and_asks_again():
     closing = [h for h, p in zip(holds, phases, strict=True) if p == "close"]
     pushed = closing[-1][:3, 3] - closing[0][:3, 3]
     assert np.isclose(pushed @ closing[0][:3, 2], teacher.cfg.press_distance)  # pressed in along the approach
+
+
+def test_a_grasp_that_slipped_in_its_lift_test_is_chosen_last_with_rise_weight():
+    """Two copies of one stored grasp, the first of which raised the object 3 cm less in its lift test: equally far,
+    the first is chosen by default (the first of equals), the second with `rise_weight`."""
+    from types import SimpleNamespace
+
+    spec, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        g = GraspStore(GRASPS, spec.name).load(env.object_name)
+        twin = SimpleNamespace(hand_pose=np.stack([g.hand_pose[0]] * 2), q=np.stack([g.q[0]] * 2), rise=[0.57, 0.60])
+        chosen = {w: GraspTeacher(spec, TeacherConfig(rise_weight=w)).reset(twin, state) for w in (0.0, 10.0)}
+    finally:
+        env.close()
+    assert chosen == {0.0: 0, 10.0: 1}

@@ -186,6 +186,7 @@ class GraspTeacher:
         `probe`: with `lookahead`, called with the stop's env action before each stop: whether that stop would lift
         (`GraspEnv.lookahead_stop`)."""
         poses, q = (grasps.hand_pose, grasps.q) if hasattr(grasps, "hand_pose") else grasps
+        rise = getattr(grasps, "rise", None)
         poses, q = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4), np.asarray(q, dtype=np.float64)
         if len(q) == 0:
             raise ValueError("GraspTeacher.reset: the object has no stored grasps to reach")
@@ -194,6 +195,8 @@ class GraspTeacher:
             points = self.kin.surface_points(torch.as_tensor(q)).numpy()  # (N, P, 3), hand frame
         q_open, self.backoff = self._approach_poses(poses, q, query)
         self.grasps = (poses, q, points, q_open)
+        short = 0.0 if rise is None else np.clip(self.cfg.rise_reference - np.asarray(rise, np.float64), 0.0, None)
+        self.penalty = self.cfg.rise_weight * short / 0.01 * np.ones(len(q))  # steps per cm the lift test fell short
         self.probe, self.query = probe, query
         self._reset_memory()
         self.index = -1
@@ -276,8 +279,9 @@ class GraspTeacher:
         return out
 
     def select(self, state: TeacherState) -> int:
-        """The stored grasp reachable soonest (kept unless another costs under `switch_ratio` x the current one's)."""
-        cost = self.cost(state)
+        """The stored grasp reachable soonest (kept unless another costs under `switch_ratio` x the current one's), a
+        grasp whose stored lift test fell short of `rise_reference` counting `rise_weight` more steps per cm."""
+        cost = self.cost(state) + self.penalty
         if self.failed and not np.isfinite(np.delete(cost, list(self.failed))).any():
             self.failed.clear()  # every reachable grasp has failed once: try them again
         cost[list(self.failed)] = np.inf

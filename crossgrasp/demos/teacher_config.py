@@ -62,6 +62,9 @@ class TeacherConfig:
             more than `table_clearance` below the table is raised (0: both off).
         squeeze_step: after a refused stop, the joint targets move this much per step along the closing directions.
         switch_ratio: re-selecting takes another grasp only if its cost is below this share of the current one's.
+        rise_weight, rise_reference: choosing a grasp, one whose stored lift test raised the object less than
+            `rise_reference` (m) counts `rise_weight` more steps per cm short (a grasp that slipped in its lift test is
+            a weaker one; 0: off).
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
         margin: the share of each per-step bound the teacher uses.
     """
@@ -101,5 +104,7 @@ class TeacherConfig:
     max_retries: int = setting(2, ge=0)
     squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)
+    rise_weight: float = setting(0.0, ge=0)
+    rise_reference: float = setting(0.6, ge=0)
     table_clearance: float = setting(0.005, ge=0)
     margin: float = setting(1.0, gt=0, le=1)
