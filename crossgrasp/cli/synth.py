@@ -26,6 +26,14 @@ def add_parser(verbs) -> None:
         action="store_true",
         help="re-run the recipe's lift test on the grasps the store holds, keeping those that pass (resumable)",
     )
+    sy.add_argument(
+        "--robustness",
+        type=at_least(1),
+        default=None,
+        metavar="TRIALS",
+        help="score the stored grasps by TRIALS lift tests each, the hand moved 5 mm and 0.05 rad in random "
+        "directions (crossgrasp.demos.robustness; in place, resumable)",
+    )
     sy.add_argument("--no-progress", action="store_true", help="no progress bar")
     overrides_argument(sy, "select.grasps_per_object=5 synth.steps=200")
     sy.set_defaults(handler=run)
@@ -40,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     job = synth_job(recipe)
     if args.revalidate:
         return _revalidate(job, recipe, progress=not args.no_progress)
+    if args.robustness:
+        return _robustness(job, recipe, args.robustness, progress=not args.no_progress)
     print(
         f"synth {job.spec.name} on {recipe.objects} ({len(job.objects)} objects, {len(job.store.done())} already in "
         f"{job.store.folder}); recipe {recipe.path}, {recipe.workers} worker(s)"
@@ -59,6 +69,21 @@ def _revalidate(job, recipe, *, progress: bool) -> int:
     opts = recipe.options
     print(f"revalidate {job.spec.name} in {job.store.folder} with lift_procedure={opts.sim.lift_procedure}")
     stats = revalidate_store(job.spec, job.store, job.objects, sim=opts.sim, min_q1=opts.min_q1, progress=progress)
+    missing = stats.pop("missing")
+    print(json.dumps(stats, indent=2))
+    if missing:
+        print(f"{len(missing)} stored objects are not in the recipe's objects and were left as they are")
+    return 0
+
+
+def _robustness(job, recipe, trials: int, *, progress: bool) -> int:
+    from crossgrasp.demos.robustness import score_store
+
+    opts = recipe.options
+    print(f"robustness of {job.spec.name} in {job.store.folder}: {trials} perturbed lift tests per grasp")
+    stats = score_store(
+        job.spec, job.store, job.objects, trials=trials, sim=opts.sim, min_q1=opts.min_q1, progress=progress
+    )
     missing = stats.pop("missing")
     print(json.dumps(stats, indent=2))
     if missing:

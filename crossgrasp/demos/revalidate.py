@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from crossgrasp.hands import HandSpec
 from crossgrasp.provenance import code_version
 from crossgrasp.sim.world import SimConfig
 
-__all__ = ["revalidate_object", "revalidate_store"]
+__all__ = ["revalidate_object", "revalidate_store", "rewrite_store"]
 
 
 def _settings(sim: SimConfig, min_q1: float) -> dict:
@@ -68,6 +69,57 @@ def revalidate_object(validator: GraspValidator, asset, grasps: ObjectGrasps, se
     )
 
 
+def rewrite_store(
+    spec: HandSpec,
+    store: GraspStore,
+    objects,
+    *,
+    sim: SimConfig,
+    min_q1: float,
+    is_done: Callable[[dict], bool],
+    rewrite: Callable,
+    tally: Callable[[dict, ObjectGrasps, ObjectGrasps], str],
+    limit: int | None = None,
+    progress: bool = False,
+    desc: str = "rewrite",
+) -> dict:
+    """Rewrite, in place and resumably, every stored object of `objects` whose meta `is_done` does not accept:
+    ``rewrite(validator, asset, grasps) -> grasps`` is saved atomically, ``tally(stats, before, after)`` adds to the
+    run's figures and returns the progress bar's note. Returns {objects, skipped, seconds, missing (stored objects not
+    in `objects`, left as they are)} with what `tally` added."""
+    if spec.name != store.hand:
+        raise ValueError(f"the store is for hand {store.hand!r}, not {spec.name!r}")
+    names = set(objects.names)
+    stored = store.done()
+    missing = [n for n in stored if n not in names]
+    todo = [n for n in stored if n in names and not is_done(store.load(n).meta)]
+    stats = {"objects": 0, "skipped": len(stored) - len(missing) - len(todo), "missing": missing}
+    todo = todo[:limit] if limit is not None else todo
+    validator = GraspValidator(spec, sim, min_q1=min_q1)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc=f"{desc} {spec.name}", unit="obj")
+    start = time.perf_counter()
+    try:
+        for name in todo:
+            before = store.load(name)
+            after = rewrite(validator, objects.get(name), before)
+            store.save(name, after)
+            stats["objects"] += 1
+            note = tally(stats, before, after)
+            if bar is not None:
+                bar.set_postfix_str(note)
+                bar.update(1)
+    finally:
+        validator.close()
+        if bar is not None:
+            bar.close()
+    stats["seconds"] = time.perf_counter() - start
+    return stats
+
+
 def revalidate_store(
     spec: HandSpec,
     store: GraspStore,
@@ -84,44 +136,20 @@ def revalidate_store(
         {objects, skipped, kept_before, kept_after, kept_again (rate), seconds} of this run, and ``missing``: stored
         objects that are not in `objects` (left as they are).
     """
-    if spec.name != store.hand:
-        raise ValueError(f"the store is for hand {store.hand!r}, not {spec.name!r}")
     sim = sim or SimConfig()
     settings = _settings(sim, min_q1)
-    names = set(objects.names)
-    stored = store.done()
-    missing = [n for n in stored if n not in names]
-    todo, skipped = [], 0
-    for name in (n for n in stored if n in names):
-        if store.load(name).meta.get("revalidated", {}).get("sim") == settings["sim"]:  # this lift test did it
-            skipped += 1
-        else:
-            todo.append(name)
-    if limit is not None:
-        todo = todo[:limit]
-    stats = {"objects": 0, "skipped": skipped, "kept_before": 0, "kept_after": 0, "missing": missing}
-    validator = GraspValidator(spec, sim, min_q1=min_q1)
-    bar = None
-    if progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc=f"revalidate {spec.name}", unit="obj")
-    start = time.perf_counter()
-    try:
-        for name in todo:
-            before = store.load(name)
-            after = revalidate_object(validator, objects.get(name), before, settings)
-            store.save(name, after)
-            stats["objects"] += 1
-            stats["kept_before"] += len(before)
-            stats["kept_after"] += len(after)
-            if bar is not None:
-                bar.set_postfix(kept=f"{stats['kept_after']}/{stats['kept_before']}")
-                bar.update(1)
-    finally:
-        validator.close()
-        if bar is not None:
-            bar.close()
-    stats["seconds"] = time.perf_counter() - start
+    def tally(stats, before, after):
+        stats["kept_before"] = stats.get("kept_before", 0) + len(before)
+        stats["kept_after"] = stats.get("kept_after", 0) + len(after)
+        return f"kept={stats['kept_after']}/{stats['kept_before']}"
+
+    stats = rewrite_store(
+        spec, store, objects, sim=sim, min_q1=min_q1, limit=limit, progress=progress, desc="revalidate",
+        is_done=lambda meta: meta.get("revalidated", {}).get("sim") == settings["sim"],  # this lift test did it
+        rewrite=lambda validator, asset, grasps: revalidate_object(validator, asset, grasps, settings), tally=tally,
+    )  # fmt: skip
+    stats.setdefault("kept_before", 0)
+    stats.setdefault("kept_after", 0)
     stats["kept_again"] = stats["kept_after"] / stats["kept_before"] if stats["kept_before"] else 0.0
     return stats

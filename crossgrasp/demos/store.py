@@ -62,6 +62,15 @@ class ObjectGrasps:
     def __len__(self) -> int:
         return len(self.q)
 
+    @property
+    def robustness(self) -> np.ndarray | None:
+        """(N,) the share of perturbed lift tests each grasp passed (`crossgrasp.demos.robustness`), or None when
+        the file has not been scored."""
+        entry = self.meta.get("robustness")
+        if not entry or len(entry.get("pass", [])) != len(self):
+            return None
+        return np.asarray(entry["pass"], dtype=np.float64)
+
     def __post_init__(self) -> None:
         self.q = np.asarray(self.q, dtype=np.float64)
         if self.q.ndim != 2:

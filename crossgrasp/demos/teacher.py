@@ -197,6 +197,9 @@ class GraspTeacher:
         self.grasps = (poses, q, points, q_open)
         short = 0.0 if rise is None else np.clip(self.cfg.rise_reference - np.asarray(rise, np.float64), 0.0, None)
         self.penalty = self.cfg.rise_weight * short / 0.01 * np.ones(len(q))  # steps per cm the lift test fell short
+        robust = getattr(grasps, "robustness", None)
+        if robust is not None:  # steps per share of the perturbed lift tests failed
+            self.penalty = self.penalty + self.cfg.robust_weight * (1.0 - robust)
         self.probe, self.query = probe, query
         self._reset_memory()
         self.index = -1
@@ -280,7 +283,8 @@ class GraspTeacher:
 
     def select(self, state: TeacherState) -> int:
         """The stored grasp reachable soonest (kept unless another costs under `switch_ratio` x the current one's), a
-        grasp whose stored lift test fell short of `rise_reference` counting `rise_weight` more steps per cm."""
+        grasp whose stored lift test fell short of `rise_reference` counting `rise_weight` more steps per cm, and one
+        that failed a share f of its perturbed lift tests (`crossgrasp.demos.robustness`) `robust_weight` x f more."""
         cost = self.cost(state) + self.penalty
         if self.failed and not np.isfinite(np.delete(cost, list(self.failed))).any():
             self.failed.clear()  # every reachable grasp has failed once: try them again

@@ -65,6 +65,8 @@ class TeacherConfig:
         rise_weight, rise_reference: choosing a grasp, one whose stored lift test raised the object less than
             `rise_reference` (m) counts `rise_weight` more steps per cm short (a grasp that slipped in its lift test is
             a weaker one; 0: off).
+        robust_weight: choosing a grasp, one that failed a share f of its perturbed lift tests (the store's
+            ``robustness`` meta, `crossgrasp synth --robustness`) counts `robust_weight` x f more steps (0: off).
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
         margin: the share of each per-step bound the teacher uses.
     """
@@ -106,5 +108,6 @@ class TeacherConfig:
     switch_ratio: float = setting(0.7, gt=0, le=1)
     rise_weight: float = setting(0.0, ge=0)
     rise_reference: float = setting(0.6, ge=0)
+    robust_weight: float = setting(0.0, ge=0)
     table_clearance: float = setting(0.005, ge=0)
     margin: float = setting(1.0, gt=0, le=1)
