@@ -414,9 +414,7 @@ class GraspEnv(EnvBase):
                 w.step()
                 if w.object_lost() is not None:
                     return False
-            touched = w.close_hand(self._closing)
-            result = w.lift(self._closing, touched)
-            return bool(result.success and w.object_lost() is None)
+            return bool(w.lift_test(self._closing).success and w.object_lost() is None)
         finally:
             w.restore_state(snapshot)
             w.discard_state(snapshot)
