@@ -27,8 +27,9 @@ def test_hands_show_writes_a_picture(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "2 fingers, 4 actuated joints, s_key has 18 numbers" in text
     assert "thumb" in text and "index_dip = 0.8 x index_flex" in text
-    with Image.open(out) as img:
-        assert img.size[0] > 200 and img.size[1] > 200
+    assert "picture (rest and flexed)" in text
+    with Image.open(out) as img:  # the rest pose and the flexed pose side by side
+        assert img.size[0] > 1.5 * img.size[1] > 300
 
 
 def test_hands_show_unknown_hand_fails_cleanly(capsys):

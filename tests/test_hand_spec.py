@@ -239,3 +239,66 @@ def test_missing_mesh_is_reported_by_check(write_yaml, toy_yaml_data, tmp_path, 
     toy_yaml_data["urdf"] = str(tmp_path / "m.urdf")
     assert main(["hands", "check", str(write_yaml(toy_yaml_data))]) == 2
     assert "gone.obj" in capsys.readouterr().err
+
+
+ODD_HANDS = Path(__file__).parent / "fixtures" / "odd_hands"
+
+
+@pytest.mark.parametrize("name", ["children_first", "off_centre"])
+def test_odd_urdf_loads_and_agrees_with_pybullet(name):
+    """Links listed before their parents (PyBullet's URDF_MAINTAIN_LINK_ORDER crashes or poses them with NaN), and
+    joint frames off the finger centre line with rotated origins: PyBullet and the kinematics agree to < 1 um."""
+    from crossgrasp.sim.check import check_hand
+
+    r = check_hand(ODD_HANDS / f"{name}.yaml")
+    assert r.ok, r.errors
+    assert r.fk_error < 1e-6
+
+
+def test_children_first_fixture_really_lists_children_first():
+    from crossgrasp.hands.urdf import read_urdf
+
+    assert not read_urdf(ODD_HANDS / "children_first.urdf").parents_first
+    assert read_urdf(ODD_HANDS / "off_centre.urdf").parents_first
+
+
+def test_flipped_palm_normal_is_refused(write_yaml, toy_yaml_data, capsys):
+    """A normal out of the back of the hand loads as a spec but the check refuses it: the fingers close away from it."""
+    from crossgrasp.hands.check import check_hand_model
+
+    toy_yaml_data["palm"]["normal"] = [0, 0, -1]
+    path = write_yaml(toy_yaml_data)
+    r = check_hand_model(path)
+    assert not r.ok and "points out of the back of the hand" in r.errors[0] and "[0.0, 0.0, 1.0]" in r.errors[0]
+    assert all(v < 0 for v in r.flex_lift)
+    assert main(["hands", "check", str(path)]) == 2
+    assert "out of the back" in capsys.readouterr().err
+
+
+def test_palm_normal_near_forward_is_warned(write_yaml, toy_yaml_data, capsys):
+    toy_yaml_data["palm"]["normal"] = [1, 0, 0.2]  # 79 deg from perpendicular: orthogonalised to +z, but warned
+    path = write_yaml(toy_yaml_data)
+    spec = load_hand(path)
+    assert spec.palm.normal == pytest.approx((0, 0, 1)) and "79 deg from perpendicular" in spec.warnings[0]
+    assert main(["hands", "check", str(path)]) == 0
+    assert "warning: palm.normal" in capsys.readouterr().out
+    toy_yaml_data["palm"]["normal"] = [0.1, 0, 1]  # 6 deg: fine
+    assert load_hand(write_yaml(toy_yaml_data, "ok.yaml")).warnings == ()
+
+
+def test_massless_palm_link_is_refused(write_yaml, toy_yaml_data, tmp_path):
+    urdf = Path(toy_yaml_data["urdf"]).read_text()
+    urdf = urdf.replace(
+        '  <link name="palm">',
+        '  <link name="world"/>\n  <joint name="world_palm" type="fixed"><parent link="world"/><child link="palm"/></joint>\n'
+        '  <link name="palm">',
+        1,
+    )
+    (tmp_path / "w.urdf").write_text(urdf)
+    toy_yaml_data["urdf"] = str(tmp_path / "w.urdf")
+    toy_yaml_data["palm"]["link"] = "world"
+    _expect_error(
+        write_yaml, toy_yaml_data, "palm.link: 'world' has no collision geometry", "links with geometry: palm"
+    )
+    toy_yaml_data["palm"]["link"] = "palm"
+    assert load_hand(write_yaml(toy_yaml_data, "ok.yaml")).palm.link == "palm"

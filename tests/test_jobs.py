@@ -76,11 +76,26 @@ def test_check_env_fails_on_non_finite_observations(monkeypatch):
         pos, quat = real(self)
         return np.full_like(pos, np.nan), quat
 
-    r = check_env("allegro", episodes=1, max_steps=3, progress=False)
+    r = check_env("allegro", episodes=1, max_steps=3, progress=False, closing_objects=0)
     assert r.ok and r.non_finite == {}
     monkeypatch.setattr(GraspWorld, "object_pose", nan_pose)
-    r = check_env("allegro", episodes=1, max_steps=3, progress=False)
+    r = check_env("allegro", episodes=1, max_steps=3, progress=False, closing_objects=0)
     assert not r.ok and any("object" in k for k in r.non_finite), r.non_finite
+
+
+def test_check_env_measures_how_fast_closing_moves_the_objects(capsys):
+    """The hand closes on each smoke primitive; a peak object speed over the limit fails the check, naming it."""
+    from crossgrasp.cli import main
+    from crossgrasp.envs.check import SPEED_LIMIT, check_env
+
+    r = check_env(TOY_YAML, episodes=1, max_steps=2, progress=False)
+    assert r.ok and set(r.closing_speed) == {"sphere_r30mm", "cube_50mm", "cylinder_r25mm_h100mm", "box_40x60x80mm"}
+    assert all(0.01 < v < SPEED_LIMIT for v in r.closing_speed.values()), r.closing_speed  # it moved them, gently
+    assert r.closing_lift["cylinder_r25mm_h100mm"]
+    strict = check_env(TOY_YAML, episodes=1, max_steps=2, progress=False, closing_objects=2, speed_limit=0.01)
+    assert not strict.ok and set(strict.flung) == {"sphere_r30mm", "cube_50mm"}
+    assert main(["env", "check", "--hand", str(TOY_YAML), "--episodes", "1", "--max-steps", "2"]) == 0
+    assert "peak object speed (limit 3)" in capsys.readouterr().out
 
 
 def test_ibs_picture_refuses_a_bad_distance_and_an_unknown_object(tmp_path):

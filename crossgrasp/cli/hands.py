@@ -70,7 +70,9 @@ def _show(name: str, out: Path | None) -> int:
     for f in s.fingers:
         print(f"    {f.name}: joints {', '.join(f.joints)}")
         print(f"      middle ({f.middle_link}) {list(f.middle)}  tip ({f.tip_link}) {list(f.tip)}")
-    print(f"  picture: {render_hand(spec, out or Path('runs/hands') / f'{spec.name}.png')}")
+    print(
+        f"  picture (rest and flexed): {render_hand(spec, out or Path('runs/hands') / f'{spec.name}.png', flexed=True)}"
+    )
     return 0
 
 
@@ -86,6 +88,10 @@ def _check(path: str) -> int:
         return 2
     print(f"OK: {r.name}: {r.num_fingers} fingers, {r.dof} actuated joints, {r.num_links} links")
     print(f"  PyBullet vs pytorch_kinematics link positions agree to {r.fk_error:.1e} m")
+    lift = ", ".join(f"{v * 100:+.1f}" for v in r.flex_lift)
+    print(f"  flexing the fingers moves the fingertips along the palm normal by {lift} cm (toward the grasping side)")
+    for warning in r.warnings:
+        print(f"  warning: {warning}")
     if r.links_without_mass:
         print(f"  warning: links without <inertial> (PyBullet then assumes 1 kg each): {list(r.links_without_mass)}")
     print(f"  self-collision at rest: {r.rest_self_collision:.2e} m ({r.pairs_tested} link pairs tested)")

@@ -41,6 +41,10 @@ class HandReport:
         rest_self_collision: the self-collision measure (m) at the rest pose; ~0 for a sound hand.
         pairs_tested: link pairs the self-collision measure tests.
         rest_contact_pairs: link pairs that touch at the rest pose (and are therefore not tested).
+        warnings: what loaded but looks wrong (the spec's own, e.g. a palm normal far from perpendicular).
+        flex_lift: per finger, how far (m) the fingertip moves along the palm normal (+z of the hand frame) from the
+            rest pose to `HandKinematics.flexed_pose`; a hand whose normal points out of the back of the palm has
+            these mostly negative and is refused.
         fk_error: max distance (m) between PyBullet's and pytorch_kinematics' link origins (set by
             `crossgrasp.sim.check.check_hand`; None until then).
         kin: the built kinematics (None when the hand did not load).
@@ -56,6 +60,8 @@ class HandReport:
     rest_self_collision: float | None = None
     pairs_tested: int = 0
     rest_contact_pairs: tuple = ()
+    warnings: tuple[str, ...] = ()
+    flex_lift: tuple[float, ...] = ()
     fk_error: float | None = None
     kin: HandKinematics | None = dataclasses.field(default=None, repr=False, compare=False)
 
@@ -77,11 +83,33 @@ def check_hand_model(name_or_path: str | Path, *, num_surface_points: int = 2000
     no_mass = tuple(n for n, link in model.links.items() if link.collisions and link.mass is None)
     with torch.no_grad():
         rest = float(kin.self_collision(kin.rest_pose().unsqueeze(0))[0])
+    lift = flex_lift(kin)
     return HandReport(
-        source=str(name_or_path), name=spec.name, num_fingers=spec.num_fingers, dof=spec.dof,
-        num_links=len(kin.link_names), links_without_mass=no_mass, rest_self_collision=rest,
-        pairs_tested=len(kin.pair_m), rest_contact_pairs=tuple(kin.rest_contact_pairs), kin=kin,
+        source=str(name_or_path), errors=_normal_errors(spec, lift), name=spec.name, num_fingers=spec.num_fingers,
+        dof=spec.dof, num_links=len(kin.link_names), links_without_mass=no_mass, rest_self_collision=rest,
+        pairs_tested=len(kin.pair_m), rest_contact_pairs=tuple(kin.rest_contact_pairs), warnings=spec.warnings,
+        flex_lift=lift, kin=kin,
     )  # fmt: skip
+
+
+def flex_lift(kin: HandKinematics) -> tuple[float, ...]:
+    """Per finger, the fingertip's move (m) along the hand frame's +z (the palm normal) from rest to the flexed pose."""
+    with torch.no_grad():
+        kp = kin.key_points(torch.stack([kin.rest_pose(), kin.flexed_pose()]))
+    return tuple(float(v) for v in kp[1, 2::2, 2] - kp[0, 2::2, 2])
+
+
+def _normal_errors(spec: HandSpec, lift: tuple[float, ...]) -> tuple[str, ...]:
+    """The palm normal must point where the fingers close: most fingertips rise along it when the fingers flex."""
+    if sum(v < 0 for v in lift) * 2 <= len(lift) and sum(lift) >= 0:
+        return ()
+    flipped = [round(-v, 3) + 0.0 for v in spec.palm.normal]
+    moves = ", ".join(f"{f.name} {v * 100:+.1f} cm" for f, v in zip(spec.fingers, lift, strict=True))
+    return (
+        f"palm.normal points out of the back of the hand: flexing the fingers (each joint toward the far end of its "
+        f"range) moves the fingertips away from it ({moves}); it must point to the grasping side, where the "
+        f"fingers close (palm.normal {flipped}, in the palm link's frame, if the rest of the palm block is right)",
+    )
 
 
 @dataclasses.dataclass(frozen=True)

@@ -79,6 +79,7 @@ TOP_LEVEL_KEYS = (
     "description",
 )
 REQUIRED_KEYS = ("name", "urdf", "palm", "fingers")
+NORMAL_TOLERANCE_DEG = 20.0  # palm.normal further than this from perpendicular to palm.forward is warned about
 
 
 class _Collector:
@@ -86,9 +87,13 @@ class _Collector:
 
     def __init__(self) -> None:
         self.errors: list[str] = []
+        self.warnings: list[str] = []
 
     def add(self, msg: str) -> None:
         self.errors.append(msg)
+
+    def warn(self, msg: str) -> None:
+        self.warnings.append(msg)
 
     def vector(self, value: Any, field: str, *, nonzero: bool = False) -> tuple[float, float, float] | None:
         try:
@@ -213,6 +218,12 @@ def _build(path: Path, data: dict, model: UrdfModel, c: _Collector) -> HandSpec 
             c.add(
                 f"palm.link: {plink!r} must be rigidly attached to the root link {model.root_link!r}, but joints {moving} move it"
             )
+        if not model.links[plink].collisions:
+            solid = [n for n, link in model.links.items() if link.collisions]
+            c.add(
+                f"palm.link: {plink!r} has no collision geometry (a massless frame such as a world or base frame); "
+                f"name the link of the palm's body, one of the links with geometry: {_names(solid)}"
+            )
     vecs = {
         k: c.vector(palm_d.get(k), f"palm.{k}", nonzero=k in ("forward", "normal"))
         for k in ("root", "centre", "forward", "normal")
@@ -226,7 +237,15 @@ def _build(path: Path, data: dict, model: UrdfModel, c: _Collector) -> HandSpec 
                 "palm.normal: is parallel to palm.forward; the palm normal must be (close to) perpendicular to the forward axis"
             )
         else:
+            off = math.degrees(math.asin(min(1.0, abs(float(fwd @ vecs["normal"])) / np.linalg.norm(vecs["normal"]))))
             nrm = nrm / np.linalg.norm(nrm)
+            if off > NORMAL_TOLERANCE_DEG:
+                c.warn(
+                    f"palm.normal: {list(vecs['normal'])} is {off:.0f} deg from perpendicular to palm.forward "
+                    f"(tolerance {NORMAL_TOLERANCE_DEG:.0f} deg) and was orthogonalised to "
+                    f"{[round(v, 3) for v in nrm.tolist()]}; give the palm's outward normal (grasping side), at right "
+                    "angles to the wrist -> fingers axis"
+                )
             palm = PalmSpec(plink, vecs["root"], vecs["centre"], tuple(fwd.tolist()), tuple(nrm.tolist()))
 
     # joint limits -------------------------------------------------------------------------------------------------------
@@ -405,4 +424,5 @@ def _build(path: Path, data: dict, model: UrdfModel, c: _Collector) -> HandSpec 
         link_component=link_component,
         all_joint_limits=limits,
         description=str(data.get("description", "")),
+        warnings=tuple(c.warnings),
     )

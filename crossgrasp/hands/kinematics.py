@@ -196,6 +196,16 @@ class HandKinematics(nn.Module):
         """(C,) the spec's rest pose."""
         return torch.tensor(self.spec.rest_pose, dtype=self.lower.dtype, device=self.lower.device)
 
+    def flexed_pose(self, share: float = 0.6) -> torch.Tensor:
+        """(C,) every actuated joint moved `share` of the way from rest toward the end of its range farther from rest.
+
+        A finger's range toward flexion is the larger one, so this curls the fingers whatever the palm normal says;
+        `crossgrasp hands check` uses it to test that the normal points to where the fingers close.
+        """
+        rest = self.rest_pose()
+        far = torch.where((self.upper - rest).abs() >= (rest - self.lower).abs(), self.upper, self.lower)
+        return rest + share * (far - rest)
+
     def random_pose(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """(B, C) joint angles uniform inside the limits."""
         u = torch.rand(batch, self.spec.dof, generator=generator, dtype=self.lower.dtype)

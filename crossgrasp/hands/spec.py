@@ -150,6 +150,8 @@ class HandSpec:
         rest_pose: (C,) rest angles of the actuated joints.
         link_component: link name -> component id (0 = palm, k = finger k, 1-based).
         contact_per_link: Q1 candidate points per link.
+        warnings: what loaded but looks wrong (e.g. a palm normal far from perpendicular to forward);
+            `crossgrasp hands check` prints them.
     """
 
     name: str
@@ -168,6 +170,7 @@ class HandSpec:
     link_component: dict[str, int]
     all_joint_limits: dict[str, tuple[float, float]]
     description: str = ""
+    warnings: tuple[str, ...] = dataclasses.field(default=(), compare=False)
 
     @property
     def num_fingers(self) -> int:

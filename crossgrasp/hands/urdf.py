@@ -130,6 +130,13 @@ class UrdfModel:
     def movable_joints(self) -> tuple[UrdfJoint, ...]:
         return tuple(j for j in self.joints if j.movable)
 
+    @property
+    def parents_first(self) -> bool:
+        """True when every link comes after its parent in the file (PyBullet's URDF_MAINTAIN_LINK_ORDER needs it:
+        with links listed before their parents it poses them with NaN or crashes)."""
+        order = {name: i for i, name in enumerate(self.links)}
+        return all(order[j.parent] < order[j.child] for j in self.joints if j.parent in order and j.child in order)
+
     def joint(self, name: str) -> UrdfJoint:
         for j in self.joints:
             if j.name == name:

@@ -15,9 +15,12 @@ Example:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from crossgrasp.hands.spec import HandSpec
+from crossgrasp.hands.urdf import read_urdf
 from crossgrasp.sim.bullet import BulletClient, connect_direct
 
 __all__ = ["FloatingHand", "make_client"]
@@ -63,7 +66,9 @@ class FloatingHand:
         base_orientation=(0.0, 0.0, 0.0, 1.0),
     ) -> None:
         self.client, self.spec = client, spec
-        flags = client.URDF_USE_INERTIA_FROM_FILE | client.URDF_MAINTAIN_LINK_ORDER
+        flags = client.URDF_USE_INERTIA_FROM_FILE
+        if _parents_first(spec.urdf_path):  # the file's order, as the shipped hands were tuned; else PyBullet's own
+            flags |= client.URDF_MAINTAIN_LINK_ORDER
         self.body = client.loadURDF(
             str(spec.urdf_path), base_position, base_orientation, useFixedBase=False, flags=flags
         )
@@ -189,3 +194,9 @@ class FloatingHand:
             self.client.removeConstraint(self.constraint)
             self.client.removeBody(self.body)
             self._closed = True
+
+
+@functools.lru_cache(maxsize=32)
+def _parents_first(urdf_path) -> bool:
+    """`UrdfModel.parents_first` of a URDF, parsed once per process."""
+    return read_urdf(urdf_path).parents_first

@@ -31,9 +31,19 @@ def place_palm(
 
 
 def scripted_side_grasp(
-    world: GraspWorld, kin: HandKinematics, *, gap: float = 0.005, dy: float = 0.02, curl: float = 1.5, steps: int = 60
+    world: GraspWorld,
+    kin: HandKinematics,
+    *,
+    gap: float = 0.005,
+    dy: float = 0.02,
+    curl: float = 1.5,
+    steps: int = 60,
+    speeds: list[float] | None = None,
 ) -> np.ndarray:
     """Place the palm `gap` beside the object, then curl the closing joints by up to `curl` rad over `steps` env steps.
+
+    With `speeds` (a list), the object's linear speed (m/s) after every simulation substep is appended to it: a sound
+    hand closing on an object moves it at a few cm/s, a broken one (interpenetrating links, wild gains) flings it.
 
     Returns:
         (C,) the closing directions, to hand to `world.lift_test`.
@@ -45,5 +55,10 @@ def scripted_side_grasp(
     base_pos, base_quat = world.base_target
     for i in range(steps):
         world.set_targets(base_pos, base_quat, q0 + closing * curl * (i + 1) / steps)
-        world.step(4)
+        if speeds is None:
+            world.step(4)
+            continue
+        for _ in range(4):
+            world.step(1)
+            speeds.append(float(np.linalg.norm(world.client.getBaseVelocity(world.object)[0])))
     return closing

@@ -34,10 +34,12 @@ def save_figure(fig, out: str | Path, dpi: int = 110) -> Path:
         plt.close(fig)
 
 
-def draw_hand(ax, spec: HandSpec, q: np.ndarray | None = None, *, num_points: int = 4000) -> None:
+def draw_hand(
+    ax, spec: HandSpec, q: np.ndarray | None = None, *, num_points: int = 4000, title: str | None = None
+) -> None:
     """Draw one hand on a 3-D axis, in the hand frame (x forward, z palm normal)."""
     kin = HandKinematics(spec, num_surface_points=num_points)
-    q_t = kin.rest_pose() if q is None else torch.as_tensor(q, dtype=torch.float32)
+    q_t = kin.rest_pose() if q is None else torch.as_tensor(q, dtype=kin.lower.dtype)
     with torch.no_grad():
         T = kin.link_poses(q_t.unsqueeze(0))
         pts = kin.surface_points(None, link_poses=T)[0].numpy()
@@ -59,17 +61,25 @@ def draw_hand(ax, spec: HandSpec, q: np.ndarray | None = None, *, num_points: in
     ax.set_zlim(mid[2] - half, mid[2] + half)
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(elev=55, azim=-120)
-    ax.set_title(f"{spec.name}: K={spec.num_fingers}, DOF={spec.dof}", fontsize=10)
+    ax.set_title(title or f"{spec.name}: K={spec.num_fingers}, DOF={spec.dof}", fontsize=10)
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_zticks([])
 
 
-def render_hand(spec: HandSpec, out: str | Path, q: np.ndarray | None = None) -> Path:
-    """PNG of one hand (rest pose unless `q`), key points marked."""
-    fig = plt.figure(figsize=(5, 5))
-    draw_hand(fig.add_subplot(projection="3d"), spec, q)
-    fig.text(0.02, 0.02, "o middle phalanx  * fingertip  x palm centre  red: forward  blue: palm normal", fontsize=7)
+def render_hand(spec: HandSpec, out: str | Path, q: np.ndarray | None = None, *, flexed: bool = False) -> Path:
+    """PNG of one hand (rest pose unless `q`), key points marked; with `flexed`, the flexed pose
+    (`HandKinematics.flexed_pose`) beside it, so that the fingers can be seen to close toward the palm normal."""
+    fig = plt.figure(figsize=(10 if flexed else 5, 5))
+    head = f"{spec.name}: K={spec.num_fingers}, DOF={spec.dof}"
+    draw_hand(
+        fig.add_subplot(1, 2 if flexed else 1, 1, projection="3d"), spec, q, title=f"{head}, rest" if flexed else None
+    )
+    if flexed:
+        pose = HandKinematics(spec, num_surface_points=10).flexed_pose().numpy()
+        draw_hand(fig.add_subplot(1, 2, 2, projection="3d"), spec, pose, title=f"{head}, flexed (closing)")
+    legend = "o middle phalanx  * fingertip  x palm centre  red: forward  blue: palm normal"
+    fig.text(0.02, 0.02, legend + ("  (the fingers must close toward blue)" if flexed else ""), fontsize=7)
     return save_figure(fig, out)
 
 
