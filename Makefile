@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TORCH := torch==2.13.0
 
-.PHONY: demo test test-slow lint format bench gallery table1 venv system-deps clean
+.PHONY: demo test test-slow lint format bench gallery notebooks table1 venv system-deps clean
 
 venv: $(STAMP)
 
@@ -55,6 +55,10 @@ bench: $(STAMP)
 
 gallery: $(STAMP)
 	$(BIN)/crossgrasp hands gallery --out docs/img/hand_gallery.png
+
+# Run the notebooks in fresh kernels from an empty folder and store their outputs and figures (tools/run_notebooks.py).
+notebooks: $(STAMP)
+	$(BIN)/python tools/run_notebooks.py
 
 # Table 1 on the whole YCB test split (recipes/eval/table1.yaml: 73 objects x 24 poses x 5 hands, ~6 h of 2 cores), in
 # chunks of 4 objects written as they finish: stop it at any time and run it again to go on. Then the table and the

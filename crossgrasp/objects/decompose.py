@@ -25,8 +25,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 import trimesh
+
+from crossgrasp.objects._open3d import o3d
 
 __all__ = [
     "DecompositionParams",

@@ -19,8 +19,9 @@ Example:
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import trimesh
+
+from crossgrasp.objects._open3d import o3d
 
 __all__ = ["POINTS_PER_DM3", "POINT_COUNT_RANGE", "poisson_surface_points", "surface_point_count"]
 
