@@ -115,7 +115,9 @@ def main(argv: list[str]) -> int:
     ("argv", "message"),
     [
         (["--hands", "shadow", "nohand"], r"--hands: \['nohand'\] is not a list of shipped hands; valid hands: "),
-        (["--objects", "0"], r"objects: 0 is out of range: valid values are >= 1 and <= 73"),
+        (["--objects", "0"], r"objects: 0 is out of range: valid values are >= 1"),
+        (["--objects", "74"], r"--objects must be in 1..73 \(the YCB test objects\), got 74"),
+        (["object_set=nowhere"], r"unknown object set 'nowhere'; valid sets: train, ycb, smoke, or a folder"),
         (["--poses", "3", "24"], r"poses: 24 is out of range: valid values are >= 0 and < 24"),
         (["--max-steps", "0"], "max_steps: 0 is out of range: valid values are >= 1"),
         (["--workers", "0"], "workers: 0 is out of range"),

@@ -569,3 +569,71 @@ def test_visual_mesh_is_simplified():
 def test_cache_dir_env_default(monkeypatch):
     monkeypatch.delenv("CROSSGRASP_CACHE")
     assert cache_mod.cache_root() == Path(os.path.expanduser("~/.cache/crossgrasp")) / "objects"
+
+
+# -- a user's own folder of meshes --------------------------------------------------------------------------------------
+@pytest.fixture
+def mesh_folder(tmp_path):
+    """Two good meshes in millimetres (with objects.yaml saying so) beside four that cannot be used."""
+    trimesh.creation.box((40, 50, 60)).export(tmp_path / "block.stl")
+    trimesh.creation.cylinder(radius=30, height=90).export(tmp_path / "can.obj")
+    trimesh.creation.box((200, 150, 100)).export(tmp_path / "crate.ply")  # 3 dm^3: the paper's volume filter
+    trimesh.Trimesh([[0, 0, 0], [50, 0, 0], [0, 50, 0]], [[0, 1, 2]]).export(tmp_path / "sheet.stl")
+    (tmp_path / "broken.obj").write_text("v 1 2\nf 1 2 9\n")
+    trimesh.creation.box((5000, 10, 10)).export(tmp_path / "beam.stl")  # 5 m long
+    (tmp_path / "notes.txt").write_text("not a mesh")
+    (tmp_path / "objects.yaml").write_text("scale: 0.001  # mm\n")
+    return tmp_path
+
+
+def test_folder_of_meshes_is_an_object_set(mesh_folder):
+    s = load_object_set(str(mesh_folder))
+    assert s.names == ["block", "can"] and s.name == str(mesh_folder)
+    assert s.get("block").extents.round(4).tolist() == [0.04, 0.05, 0.06]  # scaled to metres by objects.yaml
+    assert set(s.removed) == {"crate.ply", "sheet.stl", "broken.obj", "beam.stl"}
+    assert "volume 3.000 dm^3 > 1.5 dm^3 (paper filter)" in s.removed["crate.ply"]
+    assert "degenerate extents" in s.removed["sheet.stl"]
+    assert "not loadable" in s.removed["broken.obj"]
+    assert "absurd size" in s.removed["beam.stl"]
+    assert s.get("can").urdf_path().is_file()  # decomposed and cached like the shipped objects
+    assert load_object_set(str(mesh_folder), limit=1).names == ["block"]
+
+
+def test_folder_removals_are_reported_not_silent(mesh_folder, caplog):
+    with caplog.at_level("WARNING", logger="crossgrasp.objects.folder"):
+        load_object_set(str(mesh_folder))
+    assert sum("left out" in r.message for r in caplog.records) == 4
+
+
+def test_folder_errors_name_the_problem(tmp_path, mesh_folder):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="holds no mesh file"):
+        load_object_set(str(tmp_path / "empty"))
+    (mesh_folder / "objects.yaml").write_text("scale: -1\n")
+    with pytest.raises(ValueError, match="scale must be a positive number"):
+        load_object_set(str(mesh_folder))
+    (mesh_folder / "objects.yaml").write_text("units: mm\n")
+    with pytest.raises(ValueError, match=r"unknown keys \['units'\]; valid keys: scale"):
+        load_object_set(str(mesh_folder))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    trimesh.Trimesh([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0]], [[0, 1, 2]]).export(bad / "sheet.stl")
+    with pytest.raises(ValueError, match=r"none of its 1 meshes can be used \(sheet.stl: invalid mesh"):
+        load_object_set(str(bad))
+    with pytest.raises(ValueError, match="or a folder of OBJ / STL / PLY meshes"):
+        load_object_set(str(tmp_path / "missing"))
+
+
+def test_env_and_env_check_run_on_a_folder(mesh_folder):
+    from crossgrasp.envs.check import check_env
+
+    r = check_env("allegro", objects=str(mesh_folder), episodes=1, max_steps=3, progress=False)
+    assert r.ok and r.objects == str(mesh_folder) and set(r.closing_speed) == {"block", "can"}
+
+
+def test_table1_settings_take_a_folder(mesh_folder):
+    from crossgrasp.eval.runner import check_settings
+
+    check_settings(hands=["allegro"], objects=2, poses=[0], object_set=str(mesh_folder))
+    with pytest.raises(ValueError, match=f"--objects must be in 1..2 \\(the objects of {mesh_folder}\\), got 3"):
+        check_settings(hands=["allegro"], objects=3, poses=[0], object_set=str(mesh_folder))

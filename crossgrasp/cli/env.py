@@ -16,7 +16,7 @@ def add_parser(verbs) -> None:
     actions = env.add_subparsers(dest="action", required=True, metavar="ACTION")
     check = add_verb(actions, "check", help="run a few random episodes; print steps/s and the flags seen")
     check.add_argument("--hand", default="shadow", help="a hand name or YAML path")
-    check.add_argument("--objects", default="smoke", help="an object set name")
+    check.add_argument("--objects", default="smoke", help="an object set name or a folder of OBJ / STL / PLY meshes")
     check.add_argument("--split", default="train", choices=["train", "test"])
     check.add_argument("--episodes", type=at_least(1), default=3)
     check.add_argument("--max-steps", type=at_least(1), default=50, help="steps per episode (truncation)")

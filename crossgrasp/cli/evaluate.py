@@ -21,7 +21,11 @@ def add_parser(verbs) -> None:
         help="torch intra-op threads (1: a one-observation step gains nothing from more, and beside other work "
         "2 threads ran 20x slower, OpenMP spinning)",
     )  # fmt: skip
-    ev.add_argument("--objects", default="ycb", help="the object set (default: the YCB test objects)")
+    ev.add_argument(
+        "--objects",
+        default="ycb",
+        help="an object set or a folder of OBJ / STL / PLY meshes (default: the YCB test objects)",
+    )
     ev.add_argument("--object-limit", type=at_least(1), default=None, help="its first N objects")
     ev.add_argument(
         "--poses", type=between(0, 23), nargs="*", default=None, help="test pose indices 0..23 (default: all)"
@@ -50,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_json(args.out, result)
     print(
         f"{result['hand']} on {result['objects']} ({result['episodes']} episodes): success "
-        f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes {result['mean_q1']:.3f}"
+        f"{100 * result['success_rate']:.1f} %, mean Q1 of the successes "
+        + (f"{result['mean_q1']:.3f}" if result["success_rate"] > 0 else "n/a (none)")
     )
     return 0

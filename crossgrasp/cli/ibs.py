@@ -16,7 +16,7 @@ def add_parser(verbs) -> None:
     actions = ibs.add_subparsers(dest="action", required=True, metavar="ACTION")
     show = add_verb(actions, "show", help="picture of a hand, an object and their IBS coloured by component (PNG)")
     show.add_argument("--hand", default="shadow", help="a hand name or YAML path")
-    show.add_argument("--objects", default="ycb", help="an object set name")
+    show.add_argument("--objects", default="ycb", help="an object set name or a folder of OBJ / STL / PLY meshes")
     show.add_argument("--object", default="005_tomato_soup_can", help="an object of that set")
     show.add_argument("--distance", type=positive_float, default=0.08, help="palm centre to object centre (m)")
     show.add_argument("--elevation", type=float, default=40.0, help="degrees")

@@ -14,7 +14,11 @@ def add_parser(verbs) -> None:
     """`synth`: its options become overrides of the recipe (``objects.set``, ``objects.limit``, ``workers``, ``out``)."""
     sy = add_verb(verbs, "synth", help="synthesise and validate static grasps of a hand into a grasp store")
     sy.add_argument("--hand", default=None, help="a hand name or YAML path (default: the recipe's)")
-    sy.add_argument("--objects", default=None, help="the recipe's objects.set: an object set name")
+    sy.add_argument(
+        "--objects",
+        default=None,
+        help="the recipe's objects.set: an object set name or a folder of OBJ / STL / PLY meshes",
+    )
     sy.add_argument(
         "--recipe", default=None, help="a recipe file or a shipped name (default: synth/<hand> or synth/default)"
     )

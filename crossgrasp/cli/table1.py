@@ -19,7 +19,7 @@ from crossgrasp.cli.args import add_verb, overrides_argument
 
 __all__ = ["add_parser", "run"]
 
-_OPTIONS = ("policy", "hands", "objects", "poses", "max_steps", "workers", "episode_seed", "chunk", "out")
+_OPTIONS = ("policy", "hands", "object_set", "objects", "poses", "max_steps", "workers", "episode_seed", "chunk", "out")
 
 
 def add_parser(verbs) -> None:
@@ -31,7 +31,13 @@ def add_parser(verbs) -> None:
     overrides_argument(p, "objects=4 policy=runs/train/cpu/policy.pt")
     p.add_argument("--policy", default=None, help="the policy file (default: the shipped policy)")
     p.add_argument("--hands", nargs="+", default=None, help="hand names (default: the five shipped hands)")
-    p.add_argument("--objects", type=int, default=None, help="the first N YCB test objects")
+    p.add_argument(
+        "--object-set", dest="object_set", default=None,
+        help="the objects: ycb (the test split, default) or a folder of OBJ / STL / PLY meshes",
+    )  # fmt: skip
+    p.add_argument(
+        "--objects", type=int, default=None, help="the first N objects of object_set (default: the YCB test objects)"
+    )
     p.add_argument("--poses", type=int, nargs="+", default=None, help="indices into the 24 fixed test poses")
     p.add_argument("--max-steps", type=int, default=None, help="the episode length cap")
     p.add_argument("--workers", type=int, default=None, help="processes running the jobs")
@@ -63,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     options = [_as_override(k, getattr(args, k)) for k in _OPTIONS if getattr(args, k) is not None]
     recipe = load_table1_recipe(name, [*overrides, *options])
     s = recipe.settings()
-    shown = {k: s[k] for k in ("policy", "objects", "poses", "chunk")}
+    shown = {k: s[k] for k in ("policy", "object_set", "objects", "poses", "chunk")}
     if args.report:
         if recipe.out is None:
             raise ValueError("--report needs a result file: out=FILE (or --out FILE)")

@@ -1,6 +1,7 @@
 """Evaluation recipes (`recipes/eval/*.yaml`): the settings of a Table 1 run, through the one config loader.
 
-Keys: ``policy`` (a policy file; the shipped one when null), ``hands``, ``objects`` (the first N YCB test objects),
+Keys: ``policy`` (a policy file; the shipped one when null), ``hands``, ``object_set`` (``ycb``, the test split, or a
+folder of the user's meshes: `crossgrasp.objects.folder`), ``objects`` (its first N objects; YCB: 1..73),
 ``poses`` (indices into the 24 fixed test poses), ``max_steps``, ``workers``, ``episode_seed`` (each episode seeded on
 its own; null: one random stream per job), ``chunk`` (objects per job; 0: a hand per job), ``out`` (the result file),
 ``lift_procedure`` (the lift test of the env's stop: `SimConfig.lift_procedure`).
@@ -31,7 +32,8 @@ class Table1Recipe:
 
     policy: str | None = None
     hands: tuple[str, ...] = HANDS
-    objects: int = setting(8, ge=1, le=73)  # the YCB test split's objects
+    object_set: str = "ycb"  # the YCB test split, or a folder of the user's meshes (crossgrasp.objects.folder)
+    objects: int = setting(8, ge=1)  # the first this many objects of object_set (the YCB test split: 1..73)
     poses: tuple[int, ...] = setting(tuple(DEFAULT_POSES), ge=0, lt=NUM_TEST_POSES)
     max_steps: int = setting(200, ge=1)
     workers: int = setting(2, ge=1)

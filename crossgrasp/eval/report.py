@@ -37,13 +37,15 @@ def load_table1(
     episode_seed: int | None = None,
     chunk: int = 0,
     lift_procedure: str = "grip",
+    object_set: str = "ycb",
 ) -> dict[str, dict]:
     """The finished chunks of the result file `out`, which must have been made with these settings.
 
     Args:
         out: a result file of `crossgrasp.eval.runner.run_table1`.
         policy: the policy file (default: the shipped one in the checkout).
-        objects, poses, max_steps, episode_seed, chunk, lift_procedure: the run's settings (`run_table1`).
+        objects, poses, max_steps, episode_seed, chunk, lift_procedure, object_set: the run's settings
+            (`run_table1`).
 
     Returns:
         hand -> span -> chunk result.
@@ -52,7 +54,8 @@ def load_table1(
         ValueError: `out` is missing, is not a result file, or was made with other settings.
     """
     policy = checkout_root() / DEFAULT_POLICY if policy is None else policy
-    settings = {"policy": in_checkout(policy), "objects": objects, "poses": [int(p) for p in poses],
+    settings = {"policy": in_checkout(policy), "object_set": object_set, "objects": objects,
+                "poses": [int(p) for p in poses],
                 "max_steps": max_steps, "episode_seed": episode_seed, "chunk": chunk,
                 "lift_procedure": lift_procedure}  # fmt: skip
     return read_chunks(out, settings, flag="--report")
@@ -85,6 +88,7 @@ def table1_report(
     objects: int,
     poses: Sequence[int],
     chunk: int = 0,
+    object_set: str = "ycb",
 ) -> list[str]:
     """The report's lines: what was evaluated (policy, commits, CPU kernels, seconds per episode), the markdown table
     and the success by start elevation and azimuth.
@@ -96,6 +100,7 @@ def table1_report(
         objects: the run's first N YCB objects.
         poses: the run's test poses.
         chunk: the run's objects per chunk.
+        object_set: the run's objects (the YCB test split, or a folder of meshes).
 
     Raises:
         ValueError: none of `hands` has a finished chunk.
@@ -116,7 +121,8 @@ def table1_report(
     if timed:
         per = sum(c["eval_seconds"] for c in timed) / sum(c["episodes"] for c in timed)
         lines.append(f"{per:.2f} s per episode in one worker process ({len(timed)} timed chunks)")
-    lines.append(f"YCB: first {objects} objects x poses {list(poses)} = {objects * len(poses)} episodes per hand")
+    where = "YCB" if object_set == "ycb" else object_set
+    lines.append(f"{where}: first {objects} objects x poses {list(poses)} = {objects * len(poses)} episodes per hand")
     lines.append(
         "| hand | adapter | objects | success (episodes; Wilson interval) | mean Q1 (successes) | stopped | mean steps "
         "| paper SR | paper Q1 |"
@@ -152,13 +158,14 @@ def plot_table1(
     objects: int,
     poses: Sequence[int],
     chunk: int = 0,
+    object_set: str = "ycb",
 ) -> Path:
     """Write the per-object success heat map (objects x hands, successes per cell) of the finished chunks as a PNG.
 
     Args:
         chunks: hand -> span -> chunk result.
         path: the PNG to write.
-        policy, hands, objects, poses, chunk: as for `table1_report`.
+        policy, hands, objects, poses, chunk, object_set: as for `table1_report`.
 
     Returns:
         The path written.
@@ -166,5 +173,6 @@ def plot_table1(
     from crossgrasp.viz.curves import plot_success_by_object
 
     name = Path(DEFAULT_POLICY if policy is None else policy).name
-    title = f"{name}: YCB test objects x {len(poses)} poses (successes per cell)"
+    where = "YCB test objects" if object_set == "ycb" else f"objects of {object_set}"
+    title = f"{name}: {where} x {len(poses)} poses (successes per cell)"
     return plot_success_by_object(hand_records(chunks, hands, objects, chunk), path, title=title)

@@ -54,9 +54,12 @@ HANDS = ("shadow", "schunk_svh", "mano", "rutgers", "allegro")  # the hands of t
 DEFAULT_POLICY = Path("checkpoints") / "policy" / "shadow_cpu" / "policy.pt"  # the shipped policy, in the checkout
 DEFAULT_POSES = (0, 3, 9, 14, 18, 23)  # a subset of the 24 test poses spread over elevations and azimuths
 # what a resumed file must share
-SETTINGS = ("policy", "objects", "poses", "max_steps", "episode_seed", "chunk", "lift_procedure")
+SETTINGS = ("policy", "object_set", "objects", "poses", "max_steps", "episode_seed", "chunk", "lift_procedure")
 LIFT_PROCEDURES = ("grip", "legacy")  # `SimConfig.lift_procedure`: the lift test of the env's stop
-RECORDED_BEFORE = {"lift_procedure": "legacy"}  # what files written before a setting was recorded ran
+RECORDED_BEFORE = {
+    "lift_procedure": "legacy",
+    "object_set": "ycb",
+}  # what files written before a setting was recorded ran
 
 
 def object_spans(objects: int, chunk: int) -> dict[str, range]:
@@ -83,6 +86,7 @@ def check_settings(
     episode_seed: int | None = None,
     chunk: int = 0,
     lift_procedure: str = "grip",
+    object_set: str = "ycb",
 ) -> None:
     """Refuse settings that cannot make a Table 1 run.
 
@@ -96,9 +100,10 @@ def check_settings(
     if not hands or any(h not in valid for h in hands):
         bad = [h for h in hands if h not in valid] or "none"
         raise ValueError(f"--hands: {bad} is not a list of shipped hands; valid hands: {', '.join(valid)}")
-    available = len(load_object_set("ycb"))
+    available = len(load_object_set(object_set))
     if not 1 <= objects <= available:
-        raise ValueError(f"--objects must be in 1..{available} (the YCB test objects), got {objects}")
+        what = "the YCB test objects" if object_set == "ycb" else f"the objects of {object_set}"
+        raise ValueError(f"--objects must be in 1..{available} ({what}), got {objects}")
     bad_poses = [p for p in poses if not 0 <= p < NUM_TEST_POSES]
     if not poses or bad_poses:
         raise ValueError(
@@ -205,6 +210,7 @@ def run_table1(
     resume: bool = False,
     progress: Callable[[str], None] | None = None,
     lift_procedure: str = "grip",
+    object_set: str = "ycb",
 ) -> dict:
     """Run the policy on the first `objects` YCB test objects x `poses` with every hand of `hands`.
 
@@ -223,6 +229,8 @@ def run_table1(
         progress: called with one line per finished chunk (the lines are logged too).
         lift_procedure: the lift test of the env's stop (`SimConfig.lift_procedure`); files written before it was
             recorded ran "legacy".
+        object_set: the objects (default the YCB test split); a user's folder of meshes (`crossgrasp.objects.folder`)
+            runs the same protocol on them.
 
     Returns:
         The result file's content: "args", "results" (finished hands), "chunks".
@@ -240,15 +248,16 @@ def run_table1(
     hands, poses = list(hands), [int(p) for p in poses]
     check_settings(
         hands=hands, objects=objects, poses=poses, max_steps=max_steps, workers=workers, episode_seed=episode_seed,
-        chunk=chunk, lift_procedure=lift_procedure,
+        chunk=chunk, lift_procedure=lift_procedure, object_set=object_set,
     )  # fmt: skip
     if not policy.is_file():
         raise ValueError(f"--policy: no policy file at {policy}")
     if resume and out is None:
         raise ValueError("--resume needs --out (the file whose finished chunks are kept)")
     spans = object_spans(objects, chunk)
-    settings = {"policy": in_checkout(policy, root), "objects": objects, "poses": poses, "max_steps": max_steps,
-                "episode_seed": episode_seed, "chunk": chunk, "lift_procedure": lift_procedure}  # fmt: skip
+    settings = {"policy": in_checkout(policy, root), "object_set": object_set, "objects": objects, "poses": poses,
+                "max_steps": max_steps, "episode_seed": episode_seed, "chunk": chunk,
+                "lift_procedure": lift_procedure}  # fmt: skip
     chunks: dict[str, dict] = {}
     if resume and Path(out).exists():
         chunks = read_chunks(out, settings, flag="--resume")
@@ -266,7 +275,7 @@ def run_table1(
             if span not in chunks.get(hand, {}):
                 jobs.append((span, {
                     "policy": str(policy), "hand": hand, "adapter": None if adapter is None else str(adapter),
-                    "objects": "ycb", "object_limit": objects, "poses": poses, "max_steps": max_steps,
+                    "objects": object_set, "object_limit": objects, "poses": poses, "max_steps": max_steps,
                     "episode_seed": episode_seed, "episodes_of": list(objs), "root": str(root),
                     "lift_procedure": lift_procedure,
                 }))  # fmt: skip
@@ -282,7 +291,8 @@ def run_table1(
     def content() -> dict:
         args = {"policy": settings["policy"], "hands": hands, "objects": objects, "poses": poses, "max_steps": max_steps,
                 "workers": workers, "episode_seed": episode_seed, "chunk": chunk, "resume": resume,
-                "out": None if out is None else in_checkout(out, root), "lift_procedure": lift_procedure}  # fmt: skip
+                "out": None if out is None else in_checkout(out, root), "lift_procedure": lift_procedure,
+                "object_set": object_set}  # fmt: skip
         return {"args": args, "results": [done[h] for h in hands if h in done], "chunks": chunks}
 
     for hand in hands:

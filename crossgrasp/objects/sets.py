@@ -14,6 +14,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 from crossgrasp.objects import filters, procedural
 from crossgrasp.objects.asset import MeshSource, ObjectAsset
@@ -35,10 +36,12 @@ class ObjectSet:
     Args:
         name: the set's name.
         sources: object name -> mesh source, in the set's (deterministic) order.
+        removed: source objects left out of the set -> why (the filters; shown by the CLIs).
 
     Attributes:
         name: the set's name.
         names: the object names, in order.
+        removed: as given.
 
     Example:
         >>> s = load_object_set("ycb", limit=3)
@@ -48,8 +51,9 @@ class ObjectSet:
         True
     """
 
-    def __init__(self, name: str, sources: dict[str, MeshSource]) -> None:
+    def __init__(self, name: str, sources: dict[str, MeshSource], removed: dict[str, str] | None = None) -> None:
         self.name = name
+        self.removed = dict(removed or {})
         self._sources = dict(sources)
         self.names: list[str] = list(self._sources)
         self._assets: dict[str, ObjectAsset] = {}
@@ -82,7 +86,7 @@ class ObjectSet:
         """A set of some of these objects, in the order given (e.g. one YCB object for a test or a demo)."""
         for n in names:
             self.get(n)  # raises for unknown names
-        return ObjectSet(self.name, {n: self._sources[n] for n in names})
+        return ObjectSet(self.name, {n: self._sources[n] for n in names}, removed=self.removed)
 
 
 def _smoke() -> dict[str, MeshSource]:
@@ -114,33 +118,47 @@ def _train() -> dict[str, MeshSource]:
 _SETS: dict[str, Callable[[], dict[str, MeshSource]]] = {"train": _train, "ycb": _ycb, "smoke": _smoke}
 
 
+_REMOVED: dict[str, Callable[[], dict[str, str]]] = {
+    "train": lambda: {f"blob_{k}": v for k, v in filters.RANDOM_URDF_REMOVED.items()},
+    "ycb": lambda: dict(filters.YCB_REMOVED),
+}
+
+
 def list_object_sets() -> list[str]:
     """Names of the object sets: ``["train", "ycb", "smoke"]``."""
     return list(_SETS)
 
 
 def load_object_set(name: str, *, limit: int | None = None) -> ObjectSet:
-    """Load an object set by name (cheap: no mesh is opened).
+    """Load an object set by name (cheap: no mesh is opened), or a folder of the user's meshes.
 
     Args:
-        name: one of `list_object_sets()`.
+        name: one of `list_object_sets()`, or a folder of OBJ / STL / PLY meshes (`crossgrasp.objects.folder`:
+            every mesh is checked as the folder loads, and those that cannot be used are left out with a reason).
         limit: keep only the first `limit` objects (in the set's order).
 
     Returns:
         The `ObjectSet`.
 
     Raises:
-        ValueError: an unknown set name (the message lists the valid ones) or a negative limit.
+        ValueError: an unknown set name (the message lists the valid ones), a negative limit, or a folder with no
+            usable mesh.
 
     Example:
         >>> len(load_object_set("train")) >= 300
         True
     """
-    if name not in _SETS:
-        raise ValueError(f"unknown object set {name!r}; valid sets: {', '.join(_SETS)}")
+    from crossgrasp.objects.folder import folder_object_set, is_object_folder
+
     if limit is not None and limit < 0:
         raise ValueError(f"limit must be >= 0, got {limit}")
+    if name not in _SETS:
+        if isinstance(name, str | Path) and is_object_folder(str(name)):
+            return folder_object_set(name, limit=limit)
+        raise ValueError(
+            f"unknown object set {name!r}; valid sets: {', '.join(_SETS)}, or a folder of OBJ / STL / PLY meshes"
+        )
     sources = _SETS[name]()
     if limit is not None:
         sources = dict(list(sources.items())[:limit])
-    return ObjectSet(name, sources)
+    return ObjectSet(name, sources, removed=_REMOVED.get(name, dict)())

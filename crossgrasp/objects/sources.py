@@ -63,18 +63,21 @@ def random_urdf_dir() -> Path:
 
 @dataclasses.dataclass(frozen=True)
 class FileSource:
-    """A mesh file in metres; loaded without any processing."""
+    """A mesh file, its coordinates times `scale` giving metres (1 for a file in metres); no other processing."""
 
     path: str
+    scale: float = 1.0
 
     def load(self) -> trimesh.Trimesh:
         mesh = trimesh.load(self.path, force="mesh", process=False)
         if not isinstance(mesh, trimesh.Trimesh):
             raise ValueError(f"{self.path}: no triangle mesh")
+        if self.scale != 1.0:
+            mesh.apply_scale(self.scale)
         return mesh
 
     def describe(self) -> str:
-        return self.path
+        return self.path if self.scale == 1.0 else f"{self.path} x {self.scale:g}"
 
 
 def _grown_hull(points: np.ndarray, grow: float) -> np.ndarray | None:
