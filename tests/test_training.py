@@ -162,6 +162,8 @@ def test_the_smoke_recipes_seeded_run_gives_the_same_losses_as_before_the_redesi
 
 
 def test_a_run_killed_and_resumed_keeps_its_counters_and_transitions(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"holds no run to resume .*start it without --resume"):
+        train(build_run(_cfg(tmp_path, *QUICK)), resume=True)  # nothing there yet: refused, not a silent fresh start
     first = build_run(_cfg(tmp_path, *QUICK))
     train(first)
     stored = first.replay.env.storage[:32].clone()

@@ -179,6 +179,11 @@ def train(run: TrainingRun | TrainConfig, *, resume: bool = False, progress: boo
     if resume and state.checkpoint.exists():
         state.load(run)
         log.info("resumed at %s", counters)
+    elif resume:
+        raise FileNotFoundError(
+            f"--resume: {state.out} holds no run to resume (no {state.checkpoint.name}); start it without --resume "
+            "(train(run)), or name the folder of the run to continue: checkpoint.out=<its folder>"
+        )
     elif state.checkpoint.exists():
         raise FileExistsError(
             f"{state.out} already holds a run ({state.checkpoint.name}); resume it with --resume (train(run, "

@@ -134,7 +134,7 @@ def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: 
 
     Raises:
         FileNotFoundError: a run that is not a folder.
-        ValueError: several runs without `out`, or labels that do not match the runs.
+        ValueError: a folder without metrics, several runs without `out`, or labels that do not match the runs.
     """
     runs = [Path(r) for r in runs]
     if not runs:
@@ -142,6 +142,12 @@ def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: 
     bad = [str(r) for r in runs if not r.is_dir()]
     if bad:
         raise FileNotFoundError(f"{', '.join(bad)}: not a training run's folder")
+    empty = [str(r) for r in runs if not (r / "log" / "scalars").is_dir() and not (r / "eval.json").exists()]
+    if empty:
+        raise ValueError(
+            f"{', '.join(empty)}: no training metrics (log/scalars/*.csv or eval.json); name a folder that "
+            "crossgrasp train wrote (its checkpoint.out)"
+        )
     if len(runs) == 1:
         return plot_learning_curve(runs[0], out or runs[0] / "learning_curve.png")
     if out is None:
