@@ -59,7 +59,7 @@ class TeacherDemo:
     gif: Path
 
 
-def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12) -> list[TeacherDemo]:
+def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12, progress: bool = True) -> list[TeacherDemo]:
     """Per shipped hand with grasps in the shipped store: teacher episodes from GraspEnv's own starts (seeds 0, 1, ...;
     over the hand's first `objects` stored training objects) until one lifts (at most `tries`), as
     ``out/teacher_<hand>.gif`` (the camera following the object). Hands without shipped grasps are left out."""
@@ -69,13 +69,15 @@ def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12) -> list
     from crossgrasp.demos.teacher import GraspTeacher
     from crossgrasp.envs import GraspEnv
     from crossgrasp.hands import list_hands, load_hand
-    from crossgrasp.viz.episode import follow_object, save_gif
+    from crossgrasp.viz.episode import episode_gif, follow_object
+
+    from tqdm.auto import tqdm
 
     root = find_shipped(GRASP_STORE)
     if root is None:
         return []
     results = []
-    for name in list_hands():
+    for name in tqdm(list_hands(), desc="teacher episodes", unit="hand", disable=not progress, leave=False):
         spec = load_hand(name)
         store = GraspStore(root, spec.name)
         try:
@@ -91,8 +93,13 @@ def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12) -> list
                     env, expert, store, seed=k, on_step=lambda e, f=frames: f.append(follow_object(e.world))
                 )
                 if info["success"] or k == tries - 1:
-                    frames += [frames[-1]] * 15  # hold the lifted object a moment
-                    gif = save_gif(frames, Path(out) / f"teacher_{spec.name}.gif")
+                    verdict = "lifted" if info["success"] else ("stopped, dropped" if info["stopped"] else "no stop")
+                    q1 = f", Q1 {info['q1']:.3f}" if info["success"] else ""
+                    gif = episode_gif(  # the lifted object held a moment
+                        frames, Path(out) / f"teacher_{spec.name}.gif", every=2, hold=12,
+                        title=f"teacher, {spec.name} | {info['object']} grasp {info['grasp']}",
+                        ending=f"stop at step {info['steps']}: {verdict}{q1}",
+                    )  # fmt: skip
                     results.append(
                         TeacherDemo(
                             spec.name, info["object"], info["grasp"], info["success"], info["steps"], k + 1, gif
@@ -131,7 +138,9 @@ class PolicyDemo:
     results: dict[str, dict]
 
 
-def policy_demo(out: str | Path, *, object_index: int = 2, poses: tuple[int, ...] = (0, 9)) -> PolicyDemo | None:
+def policy_demo(
+    out: str | Path, *, object_index: int = 2, poses: tuple[int, ...] = (0, 9), progress: bool = True
+) -> PolicyDemo | None:
     """The shipped policy on YCB object `object_index` at test `poses`: the Shadow hand through its co-trained
     adapter, and `TRANSFER_HAND` through its transfer adapter, with a GIF each (``out/policy_<hand>.gif``). None
     when the policy is not shipped here."""
@@ -153,7 +162,7 @@ def policy_demo(out: str | Path, *, object_index: int = 2, poses: tuple[int, ...
     for hand, adapter in adapters.items():
         results[hand] = evaluate_policy_file(
             str(policy), hand, adapter=str(adapter), objects="ycb", object_limit=object_index + 1, poses=poses,
-            gif=str(out / f"policy_{hand}.gif"), episodes_of=[object_index],
+            gif=str(out / f"policy_{hand}.gif"), episodes_of=[object_index], progress=progress,
         )  # fmt: skip
     return PolicyDemo(
         policy=policy, frames=counters.get("frames", "?"), updates=counters.get("updates", "?"),

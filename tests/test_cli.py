@@ -391,3 +391,24 @@ def test_hands_list_is_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["allegro", "mano", "rutgers", "schunk_svh", "shadow", "False"]
+
+
+def test_episode_gifs_carry_captions(tmp_path):
+    """Every frame names what runs and the step; the held last frames say how it ended."""
+    import numpy as np
+
+    from crossgrasp.viz.episode import caption, episode_gif
+
+    frames = [np.full((60, 200, 3), 200, dtype=np.uint8) for _ in range(6)]
+    out = episode_gif(frames, tmp_path / "e.gif", title="teacher, shadow | cube", ending="stop: lifted", hold=3)
+    with Image.open(out) as img:
+        assert img.n_frames == 3 + 1  # every 2nd step, then the last frame (the GIF merges its 3 held copies)
+        first = img.info["duration"]
+        top = np.asarray(img.convert("RGB"))[:14]
+        img.seek(3)
+        assert img.info["duration"] >= 2.5 * first  # held ~3 frames long (GIF durations are in 10 ms)
+    assert (top < 60).mean() > 0.5 and (top > 200).any()  # a dark band with white text on it
+    plain, one = caption(frames[0], "a"), caption(frames[0], "a", "b")
+    assert (plain[20:] == 200).all() and (one[:28] != 200).any() and plain.shape == frames[0].shape
+    with pytest.raises(ValueError, match="no frames"):
+        episode_gif([], tmp_path / "x.gif", title="t", ending="e")

@@ -133,7 +133,7 @@ def save_demo_gif(
             index out of range, or a store without grasps.
         ValueError: `tries` < 1.
     """
-    from crossgrasp.viz.episode import follow_object, save_gif
+    from crossgrasp.viz.episode import episode_gif, follow_object
 
     if tries < 1:
         raise ValueError(f"tries must be >= 1, got {tries}")
@@ -158,8 +158,10 @@ def save_demo_gif(
         )  # fmt: skip
         if stats["successes"] or k == len(todo) - 1:
             break
-    frames += [frames[-1]] * 10  # hold the last frame (after the lift) for a moment
-    path = save_gif(frames[::2], out, fps=15)
+    verdict = "stop: lifted" if stats["successes"] else "stop: not lifted"
+    path = episode_gif(  # the last frame (after the lift) held a moment
+        frames, out, title=f"demonstration, {spec.name} | {name} grasp {i}", ending=f"{verdict}", hold=10
+    )
     return {
         "path": path, "object": name, "grasp": i, "steps": stats["mean_steps"], "success": bool(stats["successes"]),
         "tried": k + 1, "tries": len(todo),

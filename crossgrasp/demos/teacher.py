@@ -340,9 +340,11 @@ class GraspTeacher:
                 self.approach_start = obj.copy()
             moved = np.linalg.norm(obj - self.approach_start) > cfg.push_tolerance
             pushed = moved or (cfg.retreat_on_touch and state.touching > 0)
-            if pushed and self.retries < cfg.max_retries:  # touching it early, or moving it: back off and retry
+            may = self._may_retry(state) if cfg.push_deadline else self.retries < cfg.max_retries
+            if pushed and may:  # touching it early, or moving it: back off and retry
                 self.retreat_from, self.retries = self._palm(H), self.retries + 1
-                self.failed.add(self.index)
+                if cfg.push_retry == "other":
+                    self.failed.add(self.index)
                 return self._retreat(state)
             return self._approach(state, G, along, q_open)
         self.approach_start = None

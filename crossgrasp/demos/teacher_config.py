@@ -38,6 +38,10 @@ class TeacherConfig:
         hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
             farther than this from it (then it starts over).
         max_retries: at most this many such retreats per episode.
+        push_retry: after a push, reach "other" grasps first (the pushed one is tried last) or the "same" grasp
+            again, re-targeted on the object where it now lies (the nearest in orientation, so the quickest).
+        push_deadline: a push retreats only while `retry_steps` steps are left in the episode (else the approach
+            goes on: a retreat with no time for another reach can only end truncated).
         close_at: where the base holds while the fingers close after a touch near the grasp: "touch" (where the hand
             touched) or "grasp" (it goes on to the grasp's pose of that moment, within the step bounds).
         lookahead: before each stop, ask the episode's probe (`GraspEnv.lookahead_stop`, a privileged simulation of the
@@ -104,6 +108,8 @@ class TeacherConfig:
     reach_pivot: str = setting("palm", choices=("palm", "root"))
     reach_clearance: float = setting(0.01, ge=0)
     max_retries: int = setting(2, ge=0)
+    push_retry: str = setting("other", choices=("other", "same"))
+    push_deadline: bool = False
     squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)
     rise_weight: float = setting(0.0, ge=0)

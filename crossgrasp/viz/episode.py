@@ -15,12 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageDraw
 
 from crossgrasp.io import atomic_write_with
 from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
 
-__all__ = ["CameraConfig", "follow_object", "render_rgb", "save_gif", "save_png"]
+__all__ = ["CameraConfig", "caption", "episode_gif", "follow_object", "render_rgb", "save_gif", "save_png"]
 
 
 def render_rgb(client, config: CameraConfig) -> np.ndarray:
@@ -58,6 +58,36 @@ def save_gif(frames: Sequence[np.ndarray], out: str | Path, *, fps: float = 20.0
         )  # fmt: skip
 
     return atomic_write_with(out, save)
+
+
+def caption(frame: np.ndarray, *lines: str) -> np.ndarray:
+    """The frame with `lines` written in white on a dark band across its top (PIL's built-in font)."""
+    img = Image.fromarray(np.asarray(frame, dtype=np.uint8))
+    draw = ImageDraw.Draw(img)
+    draw.rectangle((0, 0, img.width, 12 * len(lines) + 4), fill=(25, 25, 25))
+    for i, line in enumerate(lines):
+        draw.text((4, 2 + 12 * i), line, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
+def episode_gif(
+    frames: Sequence[np.ndarray],
+    out: str | Path,
+    *,
+    title: str,
+    ending: str,
+    every: int = 2,
+    hold: int = 10,
+    fps: float = 15.0,
+) -> Path:
+    """An episode's frames (one per env step) as a GIF with a caption on every frame: `title` (e.g. the hand and
+    the object) and the step, then, on the last frame held `hold` frames, `ending` (the stop, success, Q1)."""
+    if not len(frames):
+        raise ValueError("episode_gif: no frames")
+    n = len(frames)
+    shown = [caption(frames[i], title, f"step {i + 1} of {n}") for i in range(0, n, max(1, every))]
+    shown += [caption(frames[-1], title, ending)] * max(1, hold)
+    return save_gif(shown, out, fps=fps)
 
 
 def save_png(frame: np.ndarray, out: str | Path) -> Path:
