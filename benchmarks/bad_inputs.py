@@ -137,6 +137,13 @@ def _cli(what: str, *argv: str, cheap: bool = False, timeout: float = 180.0) -> 
     return Case(what, argv=tuple(argv), cheap=cheap, timeout=timeout)
 
 
+def _shipped_policy(what: str, hand: str, *argv: str, cheap: bool = False) -> Case:
+    """`crossgrasp evaluate` of the shipped policy on `hand` with more arguments."""
+    return _cli(
+        what, "evaluate", "--policy", "checkpoints/policy/shadow_cpu/policy.pt", "--hand", hand, *argv, cheap=cheap
+    )
+
+
 def _lib(what: str, call: Callable[[Path], object]) -> Case:
     return Case(what, call=call, cheap=True)
 
@@ -294,41 +301,10 @@ def cases() -> list[Case]:
         _cli(
             "evaluate: a corrupt policy file", "evaluate", "--policy", f"{t}/corrupt.pt", "--hand", "shadow", cheap=True
         ),
-        _cli(
-            "evaluate: --poses 24",
-            "evaluate",
-            "--policy",
-            "checkpoints/policy/shadow_cpu/policy.pt",
-            "--hand",
-            "shadow",
-            "--poses",
-            "24",
-            cheap=True,
-        ),
-        _cli(
-            "evaluate: a truncated adapter file",
-            "evaluate",
-            "--policy",
-            "checkpoints/policy/shadow_cpu/policy.pt",
-            "--hand",
-            "allegro",
-            "--adapter",
-            f"{t}/truncated.pt",
-            "--poses",
-            "0",
-        ),
-        _cli(
-            "evaluate: another hand's adapter",
-            "evaluate",
-            "--policy",
-            "checkpoints/policy/shadow_cpu/policy.pt",
-            "--hand",
-            "allegro",
-            "--adapter",
-            "checkpoints/adapters/schunk_svh.pt",
-            "--poses",
-            "0",
-        ),
+        _shipped_policy("evaluate: --poses 24", "shadow", "--poses", "24", cheap=True),
+        _shipped_policy("evaluate: a truncated adapter file", "allegro", "--adapter", f"{t}/truncated.pt", "--poses", "0"),
+        _shipped_policy("evaluate: another hand's adapter", "allegro", "--adapter", "checkpoints/adapters/schunk_svh.pt",
+                        "--poses", "0"),
         _cli("table1: --objects 0", "table1", "--objects", "0", cheap=True),
         _cli("table1: --poses 24", "table1", "--poses", "24", cheap=True),
         _cli("table1: --resume without --out", "table1", "--resume", cheap=True),
