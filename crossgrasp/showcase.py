@@ -63,6 +63,8 @@ def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12, progres
     """Per shipped hand with grasps in the shipped store: teacher episodes from GraspEnv's own starts (seeds 0, 1, ...;
     over the hand's first `objects` stored training objects) until one lifts (at most `tries`), as
     ``out/teacher_<hand>.gif`` (the camera following the object). Hands without shipped grasps are left out."""
+    from tqdm.auto import tqdm
+
     from crossgrasp.demos.export import stored_objects
     from crossgrasp.demos.rollout import TeacherExpert, expert_episode
     from crossgrasp.demos.store import GraspStore, GraspStoreError
@@ -70,8 +72,6 @@ def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12, progres
     from crossgrasp.envs import GraspEnv
     from crossgrasp.hands import list_hands, load_hand
     from crossgrasp.viz.episode import episode_gif, follow_object
-
-    from tqdm.auto import tqdm
 
     root = find_shipped(GRASP_STORE)
     if root is None:

@@ -383,14 +383,17 @@ def test_evaluate_writes_the_result(monkeypatch, tmp_path, capsys):
 
 
 def test_hands_list_is_light():
-    """`crossgrasp hands list` reads the YAML registry only: torch (seconds to import) stays unloaded."""
+    """`crossgrasp hands list` reads the YAML registry only: torch and trimesh (seconds to import) stay unloaded."""
     import subprocess
     import sys
 
-    code = "import sys; from crossgrasp.cli import main; main(['hands', 'list']); print('torch' in sys.modules)"
+    code = (
+        "import sys; from crossgrasp.cli import main; main(['hands', 'list']); "
+        "print('torch' in sys.modules, 'trimesh' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["allegro", "mano", "rutgers", "schunk_svh", "shadow", "False"]
+    assert out.stdout.split() == ["allegro", "mano", "rutgers", "schunk_svh", "shadow", "False", "False"]
 
 
 def test_episode_gifs_carry_captions(tmp_path):

@@ -15,9 +15,12 @@ from __future__ import annotations
 import dataclasses
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = ["UrdfError", "UrdfGeometry", "UrdfJoint", "UrdfLink", "UrdfModel", "read_urdf", "rpy_to_matrix"]
 
@@ -64,6 +67,8 @@ class UrdfGeometry:
     params: dict
 
     def to_trimesh(self, base_dir: Path) -> trimesh.Trimesh:
+        import trimesh  # here, not at the module's top: reading a URDF or listing the hands needs no mesh library
+
         """The geometry as a triangle mesh in the link frame."""
         if self.kind == "mesh":
             path = (base_dir / self.params["filename"]).resolve()
