@@ -60,6 +60,11 @@ def run(args: argparse.Namespace) -> int:
         f"the shipped policy ({p.policy.parent}: trained on Shadow only, {p.frames} frames, {p.updates} SAC updates) "
         f"on YCB {p.object}, test poses {list(p.poses)}:"
     )
+    print(
+        "  (a behaviour clone of open-loop demonstrations, not yet a policy that grasps: with today's lift test it "
+        "lifts 27.4 % of a 12-object YCB subset with Shadow and 10.4 % with the Schunk SVH, RESULTS.md; these few "
+        "episodes may well show none)"
+    )
     for hand, res in p.results.items():
         q1 = res["mean_q1"]
         print(
