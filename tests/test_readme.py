@@ -79,3 +79,33 @@ def test_a_readme_command_parses_and_its_recipe_loads(command, monkeypatch):
 
         name = args.recipe if args.recipe is None or "=" not in args.recipe else None
         load_table1_recipe(name, overrides)
+
+
+# The README's commands that finish in seconds are run, not just parsed: in README order (a hand generated before it
+# is checked), from a fresh folder that sees the checkout's shipped files (checkpoints/, recipes/, data/) where a
+# clone has them, each bounded by the test's timeout. The others (training, synthesis, transfer, Table 1: minutes to
+# hours) are parsed and their recipes loaded above.
+LIGHT = ("hands", "env", "ibs", "plot-run")
+
+
+def _light() -> list[str]:
+    light = [  # not those on a folder the README's reader makes first (their objects, a training run)
+        c for c in COMMANDS if shlex.split(c)[1] in LIGHT and "my_objects/" not in c and " runs/" not in c
+    ]
+    return sorted(light, key=lambda c: " generate " not in c)  # a stable sort: generate first, the rest in order
+
+
+@pytest.mark.timeout(600)
+def test_the_light_readme_commands_run(tmp_path, monkeypatch, capsys):
+    from crossgrasp.cli import main
+
+    for name in SHIPPED:
+        (tmp_path / name.rstrip("/")).symlink_to(ROOT / name.rstrip("/"))
+    monkeypatch.chdir(tmp_path)
+    ran = []
+    for command in _light():
+        code = main(shlex.split(command)[1:])
+        assert code == 0, f"{command} exited {code}: {capsys.readouterr().err[-500:]}"
+        ran.append(command)
+    assert len(ran) >= 8 and any("hands check my_hand/my_hand.yaml" in c for c in ran)
+    assert (tmp_path / "g.png").exists() and (tmp_path / "ibs.png").exists()
