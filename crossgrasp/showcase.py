@@ -59,7 +59,7 @@ class TeacherDemo:
     gif: Path
 
 
-def teacher_demos(out: str | Path, *, tries: int = 3, objects: int = 12, progress: bool = True) -> list[TeacherDemo]:
+def teacher_demos(out: str | Path, *, tries: int = 6, objects: int = 12, progress: bool = True) -> list[TeacherDemo]:
     """Per shipped hand with grasps in the shipped store: teacher episodes from GraspEnv's own starts (seeds 0, 1, ...;
     over the hand's first `objects` stored training objects) until one lifts (at most `tries`), as
     ``out/teacher_<hand>.gif`` (the camera following the object). Hands without shipped grasps are left out."""

@@ -52,7 +52,9 @@ def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
         # the teacher reaching and lifting with every hand that has committed grasps, a GIF each
         for name in SHIPPED:
             assert (tmp_path / f"teacher_{name}.gif").stat().st_size > 10_000
-        assert "the closed-loop teacher" in text and "lifted it" in text
+        assert "the closed-loop teacher" in text
+        lifted = [n for n in SHIPPED if any(f"  {n} " in ln and "lifted it" in ln for ln in text.splitlines())]
+        assert len(lifted) >= 4, f"the teacher lifted with {lifted} only"  # every hand, in its first 6 episodes
     from crossgrasp.paths import SHIPPED_POLICY, find_shipped
 
     if (

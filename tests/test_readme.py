@@ -97,10 +97,13 @@ def _light() -> list[str]:
 
 @pytest.mark.timeout(600)
 def test_the_light_readme_commands_run(tmp_path, monkeypatch, capsys):
+    import shutil
+
     from crossgrasp.cli import main
 
-    for name in SHIPPED:
-        (tmp_path / name.rstrip("/")).symlink_to(ROOT / name.rstrip("/"))
+    shutil.copytree(ROOT / "checkpoints", tmp_path / "checkpoints")  # a copy: plot-run writes beside the run
+    for name in ("recipes", "data"):  # read only
+        (tmp_path / name).symlink_to(ROOT / name)
     monkeypatch.chdir(tmp_path)
     ran = []
     for command in _light():
@@ -109,3 +112,4 @@ def test_the_light_readme_commands_run(tmp_path, monkeypatch, capsys):
         ran.append(command)
     assert len(ran) >= 8 and any("hands check my_hand/my_hand.yaml" in c for c in ran)
     assert (tmp_path / "g.png").exists() and (tmp_path / "ibs.png").exists()
+    assert (tmp_path / "checkpoints" / "policy" / "shadow_cpu" / "learning_curve.png").exists()
