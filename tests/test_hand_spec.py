@@ -302,3 +302,12 @@ def test_massless_palm_link_is_refused(write_yaml, toy_yaml_data, tmp_path):
     )
     toy_yaml_data["palm"]["link"] = "palm"
     assert load_hand(write_yaml(toy_yaml_data, "ok.yaml")).palm.link == "palm"
+
+
+def test_non_finite_kinematics_fail_the_check(monkeypatch):
+    """NaN fingertips (a degenerate joint) are a failure named as such, never a pass or a wrong diagnosis."""
+    from crossgrasp.hands import check
+
+    monkeypatch.setattr(check, "flex_lift", lambda kin: (float("nan"), 0.07))
+    r = check.check_hand_model(TOY_YAML)
+    assert not r.ok and "non-finite (NaN) fingertip positions" in r.errors[0]

@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import torch
@@ -101,6 +102,11 @@ def flex_lift(kin: HandKinematics) -> tuple[float, ...]:
 
 def _normal_errors(spec: HandSpec, lift: tuple[float, ...]) -> tuple[str, ...]:
     """The palm normal must point where the fingers close: most fingertips rise along it when the fingers flex."""
+    if not all(math.isfinite(v) for v in lift):
+        return (
+            "the kinematics give non-finite (NaN) fingertip positions at the rest or flexed pose: a joint's axis or "
+            "origin in the URDF is degenerate (a zero axis, a NaN); every position must be finite",
+        )
     if sum(v < 0 for v in lift) * 2 <= len(lift) and sum(lift) >= 0:
         return ()
     flipped = [round(-v, 3) + 0.0 for v in spec.palm.normal]
