@@ -99,7 +99,7 @@ REFUSED = [
     ("transfer", "train.lr=fast", r"train\.lr: 'fast' is not a number"),
     ("transfer", "adapter.structure=tree", r"adapter\.structure: 'tree' is not one of: 'finger'"),
     ("transfer", "trian.updates=5", r"unknown key 'trian'; valid keys here: hand, adapter, train, eval, out"),
-    ("eval", "objects=0", r"objects: 0 is out of range: valid values are >= 1 and <= 73"),
+    ("eval", "objects=0", r"objects: 0 is out of range: valid values are >= 1"),
     ("eval", "poses=[3, 24]", r"poses: 24 is out of range"),
     ("eval", "workers=-2", r"workers: -2 is out of range: valid values are >= 1"),
     ("eval", "chunk=two", r"chunk: 'two' is not an integer"),

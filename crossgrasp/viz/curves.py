@@ -134,7 +134,8 @@ def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: 
 
     Raises:
         FileNotFoundError: a run that is not a folder.
-        ValueError: a folder without metrics, several runs without `out`, or labels that do not match the runs.
+        ValueError: no run with metrics (one run without any; in a comparison, at least one must have them),
+            several runs without `out`, or labels that do not match the runs.
     """
     runs = [Path(r) for r in runs]
     if not runs:
@@ -143,7 +144,7 @@ def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: 
     if bad:
         raise FileNotFoundError(f"{', '.join(bad)}: not a training run's folder")
     empty = [str(r) for r in runs if not (r / "log" / "scalars").is_dir() and not (r / "eval.json").exists()]
-    if empty:
+    if len(empty) == len(runs):  # in a comparison, a run that has not logged yet is named in the picture
         raise ValueError(
             f"{', '.join(empty)}: no training metrics (log/scalars/*.csv or eval.json); name a folder that "
             "crossgrasp train wrote (its checkpoint.out)"
