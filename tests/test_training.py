@@ -516,3 +516,14 @@ def test_a_recording_killed_between_blocks_resumes_with_the_same_demonstrations(
     n = len(whole.replay.demo)
     assert len(resumed.replay.demo) == n > 0
     assert torch.equal(resumed.replay.demo.storage[:n]["action"], whole.replay.demo.storage[:n]["action"])
+
+
+def test_the_cpu_and_paper_recipes_log_to_wandb_offline(tmp_path):
+    """wandb is on in the long recipes, offline (no account, no network), beside the CSV logger: a run writes both."""
+    for name in ("cpu", "paper"):
+        log = load_train_config(ROOT / "recipes" / "train" / f"{name}.yaml").log
+        assert log.wandb and log.wandb_mode == "offline", name
+    run = build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=16", "log.wandb=true"))
+    train(run)
+    assert list((tmp_path / "wandb").glob("offline-run-*")), sorted(p.name for p in tmp_path.rglob("*"))[:20]
+    assert (tmp_path / "log" / "scalars").is_dir()
