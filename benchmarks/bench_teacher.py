@@ -59,9 +59,9 @@ def run(
     overrides: tuple = (),
     first_seed: int = FIRST_SEED,
 ) -> None:
-    from crossgrasp.config import load_config
     from crossgrasp.demos.rollout import OpenLoopExpert, TeacherExpert, expert_episode, random_prefix
-    from crossgrasp.demos.teacher import GraspTeacher, TeacherConfig
+    from crossgrasp.demos.teacher import GraspTeacher
+    from crossgrasp.demos.teacher_config import teacher_config
     from crossgrasp.envs import GraspEnv
     from crossgrasp.hands import load_hand
 
@@ -70,7 +70,7 @@ def run(
     if not len(objects.names):
         raise SystemExit(f"no training object has grasps of {hand} in {store.folder}")
     env = GraspEnv(hand=spec, objects=objects, seed=0)
-    teacher = GraspTeacher(spec, load_config(TeacherConfig, overrides=list(overrides)))
+    teacher = GraspTeacher(spec, teacher_config(spec.name, overrides))  # the hand's settings, then the overrides
     parts.mkdir(parents=True, exist_ok=True)
     try:
         for mode in modes:

@@ -275,3 +275,13 @@ def test_a_grasp_that_slipped_in_its_lift_test_is_chosen_last_with_rise_weight()
     finally:
         env.close()
     assert chosen == {0.0: 0, 10.0: 1}
+
+
+def test_a_hand_gets_its_own_teacher_settings_then_the_overrides():
+    from crossgrasp.demos.teacher_config import HAND_SETTINGS, TeacherConfig, teacher_config
+
+    assert teacher_config("shadow") == TeacherConfig()  # no entry: the defaults
+    mano = teacher_config("mano")
+    assert mano.lookahead and mano.lookahead_presses == HAND_SETTINGS["mano"]["lookahead_presses"]
+    assert not teacher_config("mano", ["lookahead=false"]).lookahead  # overrides come last
+    assert GraspTeacher(load_hand("mano")).cfg == mano  # the teacher's default is the hand's own

@@ -58,7 +58,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from crossgrasp.demos.teacher_config import TeacherConfig
+from crossgrasp.demos.teacher_config import TeacherConfig, teacher_config
 from crossgrasp.geometry.rotations import matrix_to_quat, quat_to_matrix, quat_to_rotvec, rotvec_to_matrix
 from crossgrasp.hands import HandKinematics, HandSpec
 from crossgrasp.layout import ACTION_LAYOUT, ActionLayout
@@ -141,7 +141,7 @@ class GraspTeacher:
 
     Args:
         spec: the hand.
-        config: the teacher's settings.
+        config: the teacher's settings (default: `teacher_config(spec.name)`, the hand's own).
         layout: the action bounds (the env's and the policy's).
         kin: the hand's kinematics (default: built here, 256 surface points).
     """
@@ -154,7 +154,7 @@ class GraspTeacher:
         layout: ActionLayout = ACTION_LAYOUT,
         kin: HandKinematics | None = None,
     ) -> None:
-        self.spec, self.cfg, self.layout = spec, config or TeacherConfig(), layout
+        self.spec, self.cfg, self.layout = spec, config or teacher_config(spec.name), layout
         self.kin = kin or HandKinematics(spec, num_surface_points=256, dtype=torch.float64)
         with torch.no_grad():
             self.closing = self.kin.closing_directions(self.kin.rest_pose()).double().numpy()

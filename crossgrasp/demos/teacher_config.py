@@ -6,7 +6,7 @@ import dataclasses
 
 from crossgrasp.config import setting
 
-__all__ = ["TeacherConfig"]
+__all__ = ["HAND_SETTINGS", "TeacherConfig", "teacher_config"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,3 +117,25 @@ class TeacherConfig:
     robust_weight: float = setting(0.0, ge=0)
     table_clearance: float = setting(0.005, ge=0)
     margin: float = setting(1.0, gt=0, le=1)
+
+
+HAND_SETTINGS: dict[str, dict] = {
+    # MANO's mapped grasps drop in 30 % of its stops (Allegro's 8 %): simulating each stop first and, where it would
+    # drop, pressing 3 mm further in and closing one squeeze step more (up to 3 times, never giving the grasp up)
+    # lifted 43 / 60 tuning episodes against 40 (seeds 0-59), and 131 / 200 against 116 on the benchmark seeds
+    # (RESULTS.md, "The closed-loop privileged teacher"). The same setting did not help Shadow or the Schunk SVH there.
+    "mano": {"lookahead": True, "lookahead_presses": 3, "retry_steps": 1000},
+}
+"""Per hand, the settings that differ from `TeacherConfig`'s defaults (`teacher_config`)."""
+
+
+def teacher_config(hand: str, overrides=()) -> TeacherConfig:
+    """The teacher's settings for the hand named `hand`: the defaults, then its `HAND_SETTINGS` entry, then the dotted
+    ``key=value`` `overrides`.
+
+    Raises:
+        crossgrasp.config.ConfigError: an override that does not fit `TeacherConfig`.
+    """
+    from crossgrasp.config import load_config
+
+    return load_config(TeacherConfig, data=dict(HAND_SETTINGS.get(hand, {})), overrides=list(overrides))
