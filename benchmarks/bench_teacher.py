@@ -141,9 +141,27 @@ def report(parts: Path = PARTS, summary: Path = SUMMARY) -> dict:
     return out
 
 
+def merge(hand: str, modes: list[str], sources: list[Path], parts: Path = PARTS) -> None:
+    """Join the records of one hand and mode run in pieces (e.g. two processes, `--first-seed` 1000 and 1100, each
+    into its own `--parts` folder) into `parts`; the pieces must share the teacher's settings."""
+    from crossgrasp.io import atomic_write_json
+
+    for mode in modes:
+        pieces = [json.loads((src / f"{hand}_{mode}.json").read_text()) for src in sources]
+        settings = {json.dumps(p["meta"]["teacher"], sort_keys=True) for p in pieces}
+        if len(settings) != 1:
+            raise SystemExit(f"merge: the pieces of {hand} {mode} ran with different teacher settings")
+        episodes = sorted((e for p in pieces for e in p["episodes"]), key=lambda e: e["seed"])
+        seeds = [e["seed"] for e in episodes]
+        if len(set(seeds)) != len(seeds):
+            raise SystemExit(f"merge: the pieces of {hand} {mode} overlap")
+        atomic_write_json(parts / f"{hand}_{mode}.json", {"meta": pieces[0]["meta"], "episodes": episodes})
+        print(f"{hand} {mode}: {len(episodes)} episodes, seeds {seeds[0]}-{seeds[-1]}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("stage", choices=["run", "report"])
+    ap.add_argument("stage", choices=["run", "report", "merge"])
     ap.add_argument("--hand", default="shadow")
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES))
@@ -151,12 +169,15 @@ def main(argv: list[str] | None = None) -> int:
         "--first-seed", type=int, default=FIRST_SEED, help="episodes are seeds first-seed, first-seed + 1, ..."
     )
     ap.add_argument("--parts", type=Path, default=PARTS, help="the folder of the per-episode records")
+    ap.add_argument("--from", dest="sources", type=Path, nargs="+", default=[], help="merge: the pieces' folders")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("overrides", nargs="*", help="TeacherConfig settings, e.g. close_fraction=0.5")
     args = ap.parse_intermixed_args(argv)
     if args.stage == "run":
         run(args.hand, args.episodes, args.modes, progress=not args.no_progress, parts=args.parts,
             overrides=tuple(args.overrides), first_seed=args.first_seed)  # fmt: skip
+    elif args.stage == "merge":
+        merge(args.hand, args.modes, args.sources, args.parts)
     else:
         report(args.parts, args.parts / "summary.json" if args.parts != PARTS else SUMMARY)
     return 0

@@ -34,7 +34,8 @@ poses in the object's frame, joints), so it labels any state, its own or another
    along their closing directions, stop still 1.
 
 The defaults were chosen on episodes from the env's starts, seeds 0-99 (Shadow) and 0-59 (Schunk SVH) (BENCHMARKS.md,
-"Teacher"); the reported rates are on seeds 1000 on.
+"Teacher"); the reported rates are on seeds 1000 on. A hand may differ from them (`teacher_config`, `HAND_SETTINGS`:
+MANO and Rutgers simulate each stop and press in where it would drop, chosen on their seeds 0-59).
 
 Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
 action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]
