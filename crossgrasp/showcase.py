@@ -71,7 +71,7 @@ def teacher_demos(out: str | Path, *, tries: int = 6, objects: int = 12, progres
     from crossgrasp.demos.teacher import GraspTeacher
     from crossgrasp.envs import GraspEnv
     from crossgrasp.hands import list_hands, load_hand
-    from crossgrasp.viz.episode import episode_gif, follow_object
+    from crossgrasp.viz.episode import ending, episode_gif, follow_object
 
     root = find_shipped(GRASP_STORE)
     if root is None:
@@ -93,12 +93,10 @@ def teacher_demos(out: str | Path, *, tries: int = 6, objects: int = 12, progres
                     env, expert, store, seed=k, on_step=lambda e, f=frames: f.append(follow_object(e.world))
                 )
                 if info["success"] or k == tries - 1:
-                    verdict = "lifted" if info["success"] else ("stopped, dropped" if info["stopped"] else "no stop")
-                    q1 = f", Q1 {info['q1']:.3f}" if info["success"] else ""
                     gif = episode_gif(  # the lifted object held a moment
                         frames, Path(out) / f"teacher_{spec.name}.gif", every=2, hold=12,
                         title=f"teacher, {spec.name} | {info['object']} grasp {info['grasp']}",
-                        ending=f"stop at step {info['steps']}: {verdict}{q1}",
+                        ending=ending(info),
                     )  # fmt: skip
                     results.append(
                         TeacherDemo(

@@ -73,11 +73,7 @@ def _revalidate(job, recipe, *, progress: bool) -> int:
     opts = recipe.options
     print(f"revalidate {job.spec.name} in {job.store.folder} with lift_procedure={opts.sim.lift_procedure}")
     stats = revalidate_store(job.spec, job.store, job.objects, sim=opts.sim, min_q1=opts.min_q1, progress=progress)
-    missing = stats.pop("missing")
-    print(json.dumps(stats, indent=2))
-    if missing:
-        print(f"{len(missing)} stored objects are not in the recipe's objects and were left as they are")
-    return 0
+    return _print_rewrite(stats)
 
 
 def _robustness(job, recipe, trials: int, *, progress: bool) -> int:
@@ -88,6 +84,11 @@ def _robustness(job, recipe, trials: int, *, progress: bool) -> int:
     stats = score_store(
         job.spec, job.store, job.objects, trials=trials, sim=opts.sim, min_q1=opts.min_q1, progress=progress
     )
+    return _print_rewrite(stats)
+
+
+def _print_rewrite(stats: dict) -> int:
+    """The figures of an in-place pass over the store (`--revalidate`, `--robustness`), and what it left alone."""
     missing = stats.pop("missing")
     print(json.dumps(stats, indent=2))
     if missing:

@@ -273,7 +273,7 @@ def evaluate_policy_file(
         episodes = test_episodes(len(objs), poses)
         if episodes_of is not None:
             episodes = [e for e in episodes if e // NUM_TEST_POSES in set(episodes_of)]
-        from crossgrasp.viz.episode import episode_gif, follow_object
+        from crossgrasp.viz.episode import ending, episode_gif, follow_object
 
         start = time.perf_counter()
         result = evaluate_policy(
@@ -286,11 +286,9 @@ def evaluate_policy_file(
     if gif:
         records = result["records"]
         best = next((r for r in records if r["success"]), records[0])
-        q1 = f", Q1 {best['q1']:.3f}" if best["success"] else ""
-        verdict = "lifted" if best["success"] else ("stopped, dropped" if best["stopped"] else "no stop")
         episode_gif(
             best["frames"], gif, title=f"policy on {spec.name} | {best['object']} pose {best['pose']}",
-            ending=f"step {best['steps']}: {verdict}{q1}", hold=8,
+            ending=ending(best), hold=8,
         )  # fmt: skip
         result["gif"] = {
             "path": in_checkout(gif, root), "object": best["object"], "pose": best["pose"], "success": best["success"],

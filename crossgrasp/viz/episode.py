@@ -20,7 +20,7 @@ from PIL import Image, ImageDraw
 from crossgrasp.io import atomic_write_with
 from crossgrasp.sim.camera import CameraConfig, projection_matrix, view_matrix
 
-__all__ = ["CameraConfig", "caption", "episode_gif", "follow_object", "render_rgb", "save_gif", "save_png"]
+__all__ = ["CameraConfig", "caption", "ending", "episode_gif", "follow_object", "render_rgb", "save_gif", "save_png"]
 
 
 def render_rgb(client, config: CameraConfig) -> np.ndarray:
@@ -68,6 +68,14 @@ def caption(frame: np.ndarray, *lines: str) -> np.ndarray:
     for i, line in enumerate(lines):
         draw.text((4, 2 + 12 * i), line, fill=(255, 255, 255))
     return np.asarray(img)
+
+
+def ending(record: dict) -> str:
+    """How an episode ended, for a GIF's last caption, from a record with ``steps``, ``success``, ``stopped``, ``q1``:
+    e.g. "stop at step 87: lifted, Q1 0.335"."""
+    if record["success"]:
+        return f"stop at step {record['steps']}: lifted, Q1 {record['q1']:.3f}"
+    return f"step {record['steps']}: " + ("stopped, dropped" if record["stopped"] else "no stop")
 
 
 def episode_gif(
