@@ -184,7 +184,9 @@ def test_a_failing_lookahead_gives_the_grasp_up_and_the_teacher_tries_another():
     spec = load_hand(CASES[0][0])
     objects = load_object_set("smoke").subset([CASES[0][1]])
     env = GraspEnv(hand=spec, objects=objects, seed=0, config=EnvConfig(max_steps=400))
-    teacher = GraspTeacher(spec, TeacherConfig(lookahead=True, max_retries=1, retry_steps=0))
+    teacher = GraspTeacher(
+        spec, TeacherConfig(lookahead=True, max_retries=1, retry_steps=0, lookahead_presses=0, stop_moves=())
+    )
     calls = []
     try:
         env.set_seed(1)
@@ -235,7 +237,7 @@ def test_a_failing_lookahead_first_presses_in_and_asks_again():
     """`lookahead_presses`: a stop the probe says would drop is not given up at once: the base presses further along
     the approach, the fingers close one squeeze step beyond the grasp, and the stop is asked about again."""
     spec, env = _env(*CASES[0])
-    teacher = GraspTeacher(spec, TeacherConfig(lookahead=True, lookahead_presses=1, retry_steps=1000))
+    teacher = GraspTeacher(spec, TeacherConfig(lookahead=True, lookahead_presses=1, retry_steps=1000, stop_moves=()))
     verdicts = iter([False, True])
     try:
         env.set_seed(1)
@@ -257,6 +259,42 @@ def test_a_failing_lookahead_first_presses_in_and_asks_again():
     closing = [h for h, p in zip(holds, phases, strict=True) if p == "close"]
     pushed = closing[-1][:3, 3] - closing[0][:3, 3]
     assert np.isclose(pushed @ closing[0][:3, 2], teacher.cfg.press_distance)  # pressed in along the approach
+
+
+def test_a_stop_that_would_drop_is_replaced_by_a_neighbouring_stop_that_would_lift():
+    """`stop_moves`: the probe refuses the stop and the first move ("press"), accepts the second ("+x"): the stop
+    sent is the grasp's stop moved one translation bound across the approach, with no press or retreat."""
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec, TeacherConfig(stop_moves=("press", "+x", "squeeze")))
+    asked = []
+    try:
+        env.set_seed(1)
+        env.reset()
+        teacher.reset(
+            GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env), env.object_query,
+            probe=lambda action: asked.append(action.copy()) or len(asked) == 3,
+        )  # fmt: skip
+        for _ in range(200):
+            state = TeacherState.from_env(env)
+            a = teacher.act(state)
+            if a.phase == "stop" or bool(_step(env, a)["done"]):
+                break
+    finally:
+        env.close()
+    assert a.phase == "stop" and len(asked) == 3 and np.array_equal(a.env_action, asked[2])
+    assert teacher.presses == 0 and teacher.stops_sent == 1
+    dp = [ActionLayout.split_env(x, spec.dof)[0] for x in asked]
+    G = teacher.hold
+    assert float((dp[1] - dp[0]) @ G[:3, 2]) > 0.5 * ACTION_LAYOUT.max_translation  # "press": along the approach
+    assert float((dp[2] - dp[0]) @ G[:3, 0]) > 0.5 * ACTION_LAYOUT.max_translation  # "+x": across it
+
+
+def test_stop_moves_are_checked_by_name():
+    from crossgrasp.config import ConfigError
+    from crossgrasp.demos.teacher_config import teacher_config
+
+    with pytest.raises(ConfigError, match="not among the moves"):
+        teacher_config("shadow", ["stop_moves=[presss]"])
 
 
 def test_a_grasp_that_slipped_in_its_lift_test_is_chosen_last_with_rise_weight():
@@ -281,7 +319,11 @@ def test_a_hand_gets_its_own_teacher_settings_then_the_overrides():
     from crossgrasp.demos.teacher_config import HAND_SETTINGS, TeacherConfig, teacher_config
 
     assert teacher_config("shadow") == TeacherConfig()  # no entry: the defaults
-    mano = teacher_config("mano")
-    assert mano.lookahead and mano.lookahead_presses == HAND_SETTINGS["mano"]["lookahead_presses"]
-    assert not teacher_config("mano", ["lookahead=false"]).lookahead  # overrides come last
-    assert GraspTeacher(load_hand("mano")).cfg == mano  # the teacher's default is the hand's own
+    HAND_SETTINGS["mano"] = {"lookahead_presses": 1}
+    try:
+        mano = teacher_config("mano")
+        assert mano.lookahead_presses == 1 and mano.lookahead
+        assert not teacher_config("mano", ["lookahead=false"]).lookahead  # overrides come last
+        assert GraspTeacher(load_hand("mano")).cfg == mano  # the teacher's default is the hand's own
+    finally:
+        del HAND_SETTINGS["mano"]

@@ -180,6 +180,7 @@ class GraspTeacher:
         self.hold: np.ndarray | None = None
         self.releasing = False  # retreating from a closed hand: open the fingers before the base moves
         self.presses = self.pressed = 0  # look-ahead: presses tried on this episode / on the grasp being closed
+        self.progress = (-1, np.inf, 0)  # (grasp, the hand's least distance to it, steps since)
 
     def reset(self, grasps, state: TeacherState, query=None, probe: Callable[[np.ndarray], bool] | None = None) -> int:
         """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints)); returns the
@@ -316,14 +317,17 @@ class GraspTeacher:
         angle = _angle(G[:3, :3].T @ H[:3, :3])
         obj = state.object_pose[:3, 3]
         if self.closing_started and np.linalg.norm(e) > cfg.hold_distance:
-            self.closing_started, self.waited, self.stops_sent, self.pressed = (
-                False,
-                0,
-                0,
-                0,
-            )  # knocked off the grasp: start over
+            # knocked off the grasp: start over (with `knocked_retry`, from another grasp: this one was tried)
+            self.closing_started, self.waited, self.stops_sent, self.pressed = False, 0, 0, 0
+            if cfg.knocked_retry:
+                self.failed.add(self.index)
+                self.approach_start = None
+                return self.act(state)
         if self.closing_started:
             return self._close(state, self.hold, q_grasp)
+        # no closer to the grasp for a while: the reach held off by the table or the object, or the approach pushing
+        # the object ahead (tilting it) or swinging between reach and approach as the object rocks
+        stuck = self._stalled(H, G)
         on_line = (
             lateral <= cfg.line_tolerance
             and angle <= cfg.angle_tolerance
@@ -340,8 +344,11 @@ class GraspTeacher:
             if self.approach_start is None:
                 self.approach_start = obj.copy()
             moved = np.linalg.norm(obj - self.approach_start) > cfg.push_tolerance
-            pushed = moved or (cfg.retreat_on_touch and state.touching > 0)
+            pushed = moved or stuck or (cfg.retreat_on_touch and state.touching > 0)
             may = self._may_retry(state) if cfg.push_deadline else self.retries < cfg.max_retries
+            if stuck and not may and state.touching > 0:  # no retry left: close where the hand is
+                self.closing_started, self.hold = True, (G if cfg.close_at == "grasp" else H).copy()
+                return self._close(state, self.hold, q_grasp)
             if pushed and may:  # touching it early, or moving it: back off and retry
                 self.retreat_from, self.retries = self._palm(H), self.retries + 1
                 if cfg.push_retry == "other":
@@ -349,7 +356,28 @@ class GraspTeacher:
                 return self._retreat(state)
             return self._approach(state, G, along, q_open)
         self.approach_start = None
+        if stuck:  # the reach no longer gets closer: another grasp
+            self.failed.add(self.index)
+            new = self.select(state)
+            if new != self.index:
+                self.index = new
+                return self.act(state)
         return self._reach(state, G, q_open)
+
+    def _stalled(self, H: np.ndarray, G: np.ndarray) -> bool:
+        """Whether the hand (pose H) has come less than one translation bound closer to the current grasp G (its
+        rotation counted at one rotation bound per translation bound) over the last `stall_steps` steps."""
+        cfg, L = self.cfg, self.layout
+        if cfg.stall_steps <= 0:
+            return False
+        turn = _angle(H[:3, :3].T @ G[:3, :3]) * L.max_translation / L.max_rotation
+        d = np.linalg.norm(self._palm(H) - self._palm(G)) + turn
+        index, best, since = self.progress
+        if index != self.index or d < best - L.max_translation:
+            self.progress = (self.index, d, 0)
+            return False
+        self.progress = (index, best, since + 1)
+        return since + 1 >= cfg.stall_steps
 
     def _may_retry(self, state: TeacherState) -> bool:
         """Whether a retreat and another grasp fit: retries left, and `retry_steps` left in the episode."""
@@ -418,10 +446,16 @@ class GraspTeacher:
             settled = self.waited >= cfg.min_settle_steps and tracked and still
             if settled or self.waited >= cfg.settle_steps:
                 action = self._move(state, G, q_grasp, "stop", stop=1.0)
-                options = self.presses < cfg.lookahead_presses or self._may_retry(state)
+                options = bool(cfg.stop_moves) or self.presses < cfg.lookahead_presses or self._may_retry(state)
                 if cfg.lookahead and self.probe is not None and options and not self.probe(action.env_action):
-                    # the lift would fail from here: press in and close on a little and ask again, then try another
-                    # grasp while steps allow (with neither left, it stops without asking)
+                    # the lift would fail from here: a neighbouring stop that would lift is sent instead; else press
+                    # in and close on a little and ask again, then try another grasp while steps allow (with none of
+                    # these left, it stops without asking)
+                    for move in cfg.stop_moves:
+                        other = self._stop_move(state, G, q_grasp, move)
+                        if self.probe(other.env_action):
+                            self.stops_sent = 1
+                            return other
                     if self.presses < cfg.lookahead_presses:
                         self.presses, self.pressed, self.waited = self.presses + 1, self.pressed + 1, 0
                         self.hold = self.hold.copy()
@@ -433,6 +467,25 @@ class GraspTeacher:
                 return action
             self.waited += 1
         return self._move(state, G, q_grasp, "close", stop=-1.0)
+
+    def _stop_move(self, state, G, q_grasp, move: str) -> TeacherAction:
+        """The stop toward (hand pose G, joints q_grasp) varied by one of `STOP_MOVES` (`TeacherConfig.stop_moves`)."""
+        L, m = self.layout, self.cfg.margin
+        target, q = G.copy(), q_grasp
+        if move == "squeeze":
+            q = np.clip(q_grasp + self.cfg.squeeze_step * self.closing, self.lower, self.upper)
+        elif move.endswith("rz"):
+            sign = 1.0 if move[0] == "+" else -1.0
+            target[:3, :3] = G[:3, :3] @ rotvec_to_matrix(np.array([0.0, 0.0, sign * m * L.max_rotation]))
+            target[:3, 3] = G[:3, 3] + (G[:3, :3] - target[:3, :3]) @ self.palm  # turning about the palm centre
+        else:
+            axis, sign = (
+                (2, 1.0 if move == "press" else -1.0)
+                if move in ("press", "back")
+                else ("xyz".index(move[1]), 1.0 if move[0] == "+" else -1.0)
+            )
+            target[:3, 3] = G[:3, 3] + sign * m * L.max_translation * G[:3, axis]
+        return self._move(state, target, q, "stop", stop=1.0)
 
     def _reach(self, state, G, q_open) -> TeacherAction:
         """Toward the pre-grasp around the object (a share f of what is left of every coordinate)."""

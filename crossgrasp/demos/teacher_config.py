@@ -6,7 +6,11 @@ import dataclasses
 
 from crossgrasp.config import setting
 
-__all__ = ["HAND_SETTINGS", "TeacherConfig", "teacher_config"]
+__all__ = ["HAND_SETTINGS", "STOP_MOVES", "TeacherConfig", "teacher_config"]
+
+
+STOP_MOVES = ("press", "squeeze", "back", "+x", "-x", "+y", "-y", "+rz", "-rz")
+"""The moves `TeacherConfig.stop_moves` may name."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +42,12 @@ class TeacherConfig:
         hold_distance: once closing, the teacher keeps closing on the re-targeted grasp unless the palm ends up
             farther than this from it (then it starts over).
         max_retries: at most this many such retreats per episode.
+        knocked_retry: a palm knocked more than `hold_distance` off the grasp while closing starts over from another
+            grasp (the knocked one is tried last) instead of the same one.
+        stall_steps: a hand that has come less than one translation bound closer to its grasp over this many steps
+            (a reach held off by the table or the object, an approach pushing the object ahead or swinging between
+            reach and approach as the object rocks) gives that grasp up: a reach re-selects, an approach counts it as
+            a push; an approach with no retry left closes where it is if it touches the object (0: off).
         push_retry: after a push, reach "other" grasps first (the pushed one is tried last) or the "same" grasp
             again, re-targeted on the object where it now lies (the nearest in orientation, so the quickest).
         push_deadline: a push retreats only while `retry_steps` steps are left in the episode (else the approach
@@ -51,6 +61,12 @@ class TeacherConfig:
         lookahead_presses, press_distance: before giving a grasp up, at most this many times per episode the base
             presses `press_distance` further along the approach and the fingers close one `squeeze_step` further,
             then the stop is simulated again.
+        stop_moves: with `lookahead`, a stop the probe says would drop is first varied by these one-step moves of the
+            stop's action, each asked about in turn, and the first that would lift is sent instead: "press" / "back"
+            (the base one translation bound further along / back along the approach), "+x", "-x", "+y", "-y" (across
+            it, in the grasp frame), "+rz", "-rz" (one rotation bound about it) and "squeeze" (the fingers one
+            `squeeze_step` further closed). The stop's outcome turns on millimetres (RESULTS.md), so a neighbouring
+            stop often lifts where this one drops. Empty: off.
         release_tolerance: giving a grasp up, the fingers open to within this (rad) before the base backs off.
         close_fraction: the closing takes the joints this share of the way from the open pose to the grasp's before
             the stop (the env's stop then closes the hand on the object, as the lift test does).
@@ -95,10 +111,11 @@ class TeacherConfig:
     contact_distance: float = setting(0.015, ge=0)
     retreat_on_touch: bool = False
     close_at: str = setting("grasp", choices=("touch", "grasp"))
-    lookahead: bool = False
-    retry_steps: int = setting(60, ge=0)
-    lookahead_presses: int = setting(0, ge=0)
+    lookahead: bool = True
+    retry_steps: int = setting(1000, ge=0)
+    lookahead_presses: int = setting(3, ge=0)
     press_distance: float = setting(0.003, ge=0)
+    stop_moves: tuple[str, ...] = STOP_MOVES
     release_tolerance: float = setting(0.1, gt=0)
     close_fraction: float = setting(1.0, ge=0, le=1)
     preshape_distance: float = setting(0.04, ge=0)
@@ -108,6 +125,8 @@ class TeacherConfig:
     reach_pivot: str = setting("palm", choices=("palm", "root"))
     reach_clearance: float = setting(0.01, ge=0)
     max_retries: int = setting(2, ge=0)
+    knocked_retry: bool = False
+    stall_steps: int = setting(0, ge=0)
     push_retry: str = setting("other", choices=("other", "same"))
     push_deadline: bool = False
     squeeze_step: float = setting(0.025, ge=0)
@@ -118,16 +137,13 @@ class TeacherConfig:
     table_clearance: float = setting(0.005, ge=0)
     margin: float = setting(1.0, gt=0, le=1)
 
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.stop_moves if m not in STOP_MOVES]
+        if unknown:
+            raise ValueError(f"stop_moves: {unknown} not among the moves {list(STOP_MOVES)}")
 
-HAND_SETTINGS: dict[str, dict] = {
-    # MANO's mapped grasps drop in 30 % of its stops (Allegro's 8 %): simulating each stop first and, where it would
-    # drop, pressing 3 mm further in and closing one squeeze step more (up to 3 times, never giving the grasp up)
-    # lifted 43 / 60 tuning episodes against 40 (seeds 0-59), and 131 / 200 against 116 on the benchmark seeds
-    # (RESULTS.md, "The closed-loop privileged teacher"). The same setting did not help Shadow or the Schunk SVH there.
-    "mano": {"lookahead": True, "lookahead_presses": 3, "retry_steps": 1000},
-    # Rutgers' drop in 33 % of its stops; the same setting lifted 43 / 60 tuning episodes against 37 (seeds 0-59).
-    "rutgers": {"lookahead": True, "lookahead_presses": 3, "retry_steps": 1000},
-}
+
+HAND_SETTINGS: dict[str, dict] = {}
 """Per hand, the settings that differ from `TeacherConfig`'s defaults (`teacher_config`)."""
 
 

@@ -274,8 +274,7 @@ class GraspEnv(EnvBase):
             near, inner, coll = obs["near"], obs["inner"], obs["collision"]
             reach = np.where(inner > cfg.min_contacts, cfg.reach_weight * np.minimum(cfg.reach_cap, inner), 0.0)
             terms[1:] = np.where(coll, cfg.collision_penalty, reach)
-            may_stop = int((near > cfg.min_contacts).sum()) >= cfg.stop_components
-            if may_stop and self.rng.random() < float(stop[0]):
+            if self._may_stop(near) and self.rng.random() < float(stop[0]):
                 stopped = True
                 touched = self.world.close_hand(self._closing)
                 q1 = self._grasp_q1()
@@ -340,6 +339,11 @@ class GraspEnv(EnvBase):
         b = self._asset.mesh.bounds
         return b[0], b[1]
 
+    def _may_stop(self, near: np.ndarray) -> bool:
+        """Whether the env takes a stop: at least `stop_components` of the hand's components touch the object (more
+        than `min_contacts` near-contact points each)."""
+        return int((near > self.cfg.min_contacts).sum()) >= self.cfg.stop_components
+
     def _grasp_q1(self) -> float:
         """Generalized Q1 of the closed hand: its contact candidates against the exact object mesh."""
         return closed_hand_q1(self.world, self.kin, self._query)
@@ -396,8 +400,9 @@ class GraspEnv(EnvBase):
         """Privileged look-ahead: whether a stop now would pass the lift test, the world put back as it was after.
 
         Simulates the env's stop step: `action` (an env action; its base and joint changes, default none) is applied
-        and stepped, then the stop's close, squeeze and lift run. The episode is not advanced and no random draw is
-        used. The world is restored (contact caches flushed, `GraspWorld.restore_state`) both before the simulation
+        and stepped, the step observed as the env's step observes it, and where the env would take the stop (enough
+        components touching: a refused stop is a False here) the stop's close, squeeze and lift run. The episode is
+        not advanced and no random draw is used. The world is restored (contact caches flushed, `GraspWorld.restore_state`) both before the simulation
         and after it, so that the step that follows starts from the state the look-ahead started from: a stop taken
         with the same action then gives the look-ahead's verdict."""
         if self._asset is None:
@@ -412,8 +417,8 @@ class GraspEnv(EnvBase):
                 dp, dr, dq, _ = self.layout.split_env(np.clip(a, -high, high), self.spec.dof)
                 w.apply_delta(dp, dr, dq)
                 w.step()
-                if w.object_lost() is not None:
-                    return False
+            if w.object_lost() is not None or not self._may_stop(self._observe()["near"]):
+                return False
             return bool(w.lift_test(self._closing).success and w.object_lost() is None)
         finally:
             w.restore_state(snapshot)
