@@ -289,6 +289,28 @@ def test_a_stop_that_would_drop_is_replaced_by_a_neighbouring_stop_that_would_li
     assert float((dp[2] - dp[0]) @ G[:3, 0]) > 0.5 * ACTION_LAYOUT.max_translation  # "+x": across it
 
 
+def test_a_reach_that_gets_no_closer_gives_its_grasp_up():
+    """`stall_steps`: a hand that does not move (the same state asked again and again: its targets held, as by a
+    table in the way) gives the grasp up for another after that many steps; with it off the teacher keeps it."""
+    spec, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        grasps = GraspStore(GRASPS, spec.name).load(env.object_name)
+        chosen = {}
+        for stall in (0, 3):
+            teacher = GraspTeacher(spec, TeacherConfig(stall_steps=stall))
+            first = teacher.reset(grasps, state, env.object_query)
+            phases = [teacher.act(state).phase for _ in range(6)]
+            chosen[stall] = (first, teacher.index, set(teacher.failed), phases)
+    finally:
+        env.close()
+    assert len(grasps.q) > 1 and set(chosen[0][3]) == {"reach"} == set(chosen[3][3])
+    assert chosen[0][1] == chosen[0][0] and not chosen[0][2]  # off: the same grasp
+    assert chosen[3][1] != chosen[3][0] and chosen[3][0] in chosen[3][2]  # another grasp, the first tried last
+
+
 def test_stop_moves_are_checked_by_name():
     from crossgrasp.config import ConfigError
     from crossgrasp.demos.teacher_config import teacher_config

@@ -28,14 +28,18 @@ poses in the object's frame, joints), so it labels any state, its own or another
    goes on to the grasp's pose of the moment the closing began and holds it there (`close_at` "grasp"; "touch": where
    the hand touched). Following the object during the closing would chase what the closing fingers push; a palm
    knocked more than `hold_distance` off the grasp starts over. Once the joint targets are there and the measured
-   joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1; with `lookahead`
-   the stop is first simulated (`GraspEnv.lookahead_stop`) and a grasp that would drop is given up (fingers open,
-   back off, another grasp). When the env refuses the stop (too few components in contact) the fingers squeeze on
-   along their closing directions, stop still 1.
+   joints track them within `track_tolerance` (or after `settle_steps` of waiting), **stop** = 1. With `lookahead`
+   (the default) the stop is first simulated (`GraspEnv.lookahead_stop`: the step, the env's contact rule, close,
+   squeeze, lift, all undone); where it would drop, the first of `stop_moves` (the same stop one step pressed in,
+   squeezed, backed off, moved across or turned about the approach) that would lift is sent instead; failing those,
+   the base presses `press_distance` in and the fingers close one squeeze step more and the stop is asked again (up
+   to `lookahead_presses` times), and then, where `retry_steps` allow, the grasp is given up (fingers open, back off,
+   another grasp). When the env refuses the stop (too few components in contact) the fingers squeeze on along their
+   closing directions, stop still 1.
 
-The defaults were chosen on episodes from the env's starts, seeds 0-99 (Shadow) and 0-59 (Schunk SVH) (BENCHMARKS.md,
-"Teacher"); the reported rates are on seeds 1000 on. A hand may differ from them (`teacher_config`, `HAND_SETTINGS`:
-MANO and Rutgers simulate each stop and press in where it would drop, chosen on their seeds 0-59).
+The defaults were chosen on episodes from the env's starts, seeds 0-99 (Shadow) and 0-59 (Shadow, Schunk SVH, Allegro,
+MANO, Rutgers) (BENCHMARKS.md, "Teacher"); the reported rates are on seeds 1000 on. A hand may differ from them
+(`teacher_config`, `HAND_SETTINGS`; no shipped hand does).
 
 Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
 action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]

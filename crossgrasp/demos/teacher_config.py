@@ -55,9 +55,11 @@ class TeacherConfig:
         close_at: where the base holds while the fingers close after a touch near the grasp: "touch" (where the hand
             touched) or "grasp" (it goes on to the grasp's pose of that moment, within the step bounds).
         lookahead: before each stop, ask the episode's probe (`GraspEnv.lookahead_stop`, a privileged simulation of the
-            stop's close, squeeze and lift) whether it would lift; if not, open the fingers, back off and try another
-            grasp (a retry, while `max_retries` and `retry_steps` allow; else stop anyway).
-        retry_steps: a retry needs at least this many steps left in the episode.
+            stop's step, close, squeeze and lift) whether it would lift; if not, try `stop_moves`, then the presses,
+            then open the fingers, back off and try another grasp (a retry, while `max_retries` and `retry_steps`
+            allow; else stop anyway). Without a probe (a teacher labelling states outside an env) it stops unasked.
+        retry_steps: a retry needs at least this many steps left in the episode (the default, more than an
+            episode has, never gives a grasp up after a look-ahead: giving up cost more than it won, BENCHMARKS.md).
         lookahead_presses, press_distance: before giving a grasp up, at most this many times per episode the base
             presses `press_distance` further along the approach and the fingers close one `squeeze_step` further,
             then the stop is simulated again.
