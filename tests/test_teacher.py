@@ -178,6 +178,35 @@ def test_the_lookahead_leaves_the_episode_where_it_was():
     assert left0 == 200 and not bool(nxt["done"]) and int(nxt["step_count"]) == 1
 
 
+def test_a_stop_after_a_lookahead_gets_the_lookaheads_verdict():
+    """The look-ahead keeps what it simulated: the stop it asked about, sent next, ends as the look-ahead said, with
+    the same reward, even after other look-aheads from the same state; a different action takes the physics."""
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec, TeacherConfig(lookahead=False))
+    try:
+        env.set_seed(1)
+        env.reset()
+        teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env), env.object_query)
+        for _ in range(200):
+            a = teacher.act(TeacherState.from_env(env))
+            if a.phase == "stop":
+                break
+            _step(env, a)
+        assert a.phase == "stop"
+        other = a.env_action.copy()
+        other[:3] = 0.0
+        env.lookahead_stop(other)  # another stop first: its memo is replaced
+        lifts, lift = [], env.world.lift
+        env.world.lift = lambda *args: lifts.append(1) or lift(*args)
+        verdict = env.lookahead_stop(a.env_action)
+        nxt = _step(env, a)
+    finally:
+        env.close()
+    assert bool(nxt["stopped"]) and bool(nxt["success"]) is verdict
+    assert len(lifts) == 1  # the step took the look-ahead's lift, it did not simulate another
+    assert bool(nxt["done"]) and float(nxt["reward"]) != 0.0
+
+
 def test_a_failing_lookahead_gives_the_grasp_up_and_the_teacher_tries_another():
     """With a probe that always says "it would drop", the teacher never stops while it may retry: it opens the
     fingers with the base held, backs off, and re-selects another grasp; with no retry left it stops anyway."""

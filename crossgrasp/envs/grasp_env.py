@@ -106,6 +106,8 @@ class GraspEnv(EnvBase):
         self._asset = None
         self._episode = 0
         self._step_count = 0
+        self._resets = 0  # every reset, queued or not (the look-ahead's memo is keyed by it)
+        self._memo = None  # (key, world state after the step, outcome): the last look-ahead's stop
         self._make_specs()
         self._set_seed(seed)
 
@@ -217,6 +219,8 @@ class GraspEnv(EnvBase):
         else:
             name, pose_i, q0 = self._choose_episode()
             self._episode += 1  # a queued episode does not advance the test split's order
+        self._forget_lookahead()
+        self._resets += 1
         self._asset = self.objects.get(name)
         self._query = self._asset.query()
         pos, quat = self.world.set_object(self._asset.urdf_path())
@@ -259,11 +263,31 @@ class GraspEnv(EnvBase):
             )
         high = self.action_spec.space.high.double().numpy()
         action = np.clip(action, -high, high)
+        memo, self._memo = self._memo, None
+        if memo is not None:
+            key, state, outcome = memo
+            if key == self._lookahead_key(action) and action[-1] >= 1.0:
+                # the look-ahead simulated this very stop from this very state: its world and outcome are the step's
+                # (a certain stop: the env's draw, taken as the step takes it, cannot refuse it)
+                self.world.restore_state(state)
+                self.world.discard_state(state)
+                self._step_count += 1
+                if outcome["stopped"]:
+                    self.rng.random()
+                return self._pack(**outcome)
+            self.world.discard_state(state)
+        outcome = self._advance(action, self.rng.random)
+        self._step_count += 1
+        return self._pack(**outcome)
+
+    def _advance(self, action: np.ndarray, draw) -> dict:
+        """The physics of one step of the (clipped) env action, and what it earns: `_pack`'s keyword arguments.
+        `draw()` is the stop's random draw, taken only where the env may stop (the stop happens when it is below the
+        action's stop value)."""
         C, cfg = self.spec.dof, self.cfg
         dp, dr, dq, stop = self.layout.split_env(action, C)
         self.world.apply_delta(dp, dr, dq)
         self.world.step()
-        self._step_count += 1
         terms = np.zeros(self.spec.num_components + 1)
         terms[0] = cfg.step_penalty
         lost = self.world.object_lost()
@@ -274,7 +298,7 @@ class GraspEnv(EnvBase):
             near, inner, coll = obs["near"], obs["inner"], obs["collision"]
             reach = np.where(inner > cfg.min_contacts, cfg.reach_weight * np.minimum(cfg.reach_cap, inner), 0.0)
             terms[1:] = np.where(coll, cfg.collision_penalty, reach)
-            if self._may_stop(near) and self.rng.random() < float(stop[0]):
+            if self._may_stop(near) and draw() < float(stop[0]):
                 stopped = True
                 touched = self.world.close_hand(self._closing)
                 q1 = self._grasp_q1()
@@ -285,7 +309,8 @@ class GraspEnv(EnvBase):
         else:
             log.warning("episode %d: object %s %s; ending the episode", self._episode, self._object_name, lost)
         reward = float(terms.sum())
-        return self._pack(obs, terms, stopped=stopped, success=success, q1=q1, lost=lost is not None, reward=reward)
+        return {"obs": obs, "terms": terms, "stopped": stopped, "success": success, "q1": q1, "lost": lost is not None,
+                "reward": reward}  # fmt: skip
 
     # -- observation -----------------------------------------------------------------------------------------------
     def _observe(self, contacts: bool = True) -> dict:
@@ -399,30 +424,42 @@ class GraspEnv(EnvBase):
     def lookahead_stop(self, action=None) -> bool:
         """Privileged look-ahead: whether a stop now would pass the lift test, the world put back as it was after.
 
-        Simulates the env's stop step: `action` (an env action; its base and joint changes, default none) is applied
-        and stepped, the step observed as the env's step observes it, and where the env would take the stop (enough
-        components touching: a refused stop is a False here) the stop's close, squeeze and lift run. The episode is
-        not advanced and no random draw is used. The world is restored (contact caches flushed, `GraspWorld.restore_state`) both before the simulation
-        and after it, so that the step that follows starts from the state the look-ahead started from: a stop taken
-        with the same action then gives the look-ahead's verdict."""
+        Simulates the env's stop step: `action` (an env action; its base and joint changes, default none; its stop
+        value is taken as 1) is applied and stepped and the step observed as `step` does, and where the env would take
+        the stop (enough components touching: a refused stop is a False here) the stop's close, squeeze and lift run.
+        The episode is not advanced and no random draw is used; the world is restored (contact caches flushed,
+        `GraspWorld.restore_state`) before the simulation and after it.
+
+        The simulated step is kept: the next `step`, if it is this stop (the same action, as the env receives it,
+        with stop value 1) from this state, restores the world the simulation ended in and returns its outcome, so
+        that a stop taken after a look-ahead gets the look-ahead's verdict (PyBullet's solver keeps warm-start state
+        that no snapshot restores, so simulating the same step twice may end differently)."""
         if self._asset is None:
             raise RuntimeError("GraspEnv.lookahead_stop before reset: call env.reset() first")
         w = self.world
+        high = self.action_spec.space.high.double().numpy()
+        a = np.zeros(len(high)) if action is None else np.asarray(action, dtype=np.float32).astype(np.float64)
+        a = np.clip(a.reshape(-1), -high, high)
+        a[-1] = high[-1]
+        self._forget_lookahead()
         snapshot = w.save_state()
         try:
             w.restore_state(snapshot)
-            if action is not None:
-                a = np.asarray(action, dtype=np.float64).reshape(-1)
-                high = self.action_spec.space.high.double().numpy()
-                dp, dr, dq, _ = self.layout.split_env(np.clip(a, -high, high), self.spec.dof)
-                w.apply_delta(dp, dr, dq)
-                w.step()
-            if w.object_lost() is not None or not self._may_stop(self._observe()["near"]):
-                return False
-            return bool(w.lift_test(self._closing).success and w.object_lost() is None)
+            outcome = self._advance(a, lambda: -np.inf)
+            self._memo = (self._lookahead_key(a), w.save_state(), outcome)
+            return bool(outcome["success"])
         finally:
             w.restore_state(snapshot)
             w.discard_state(snapshot)
+
+    def _lookahead_key(self, action: np.ndarray) -> tuple:
+        """What a step must match to take the look-ahead's outcome: the episode, its step, the action's bytes."""
+        return (self._resets, self._step_count, np.asarray(action, dtype=np.float32).tobytes())
+
+    def _forget_lookahead(self) -> None:
+        memo, self._memo = getattr(self, "_memo", None), None
+        if memo is not None:
+            self.world.discard_state(memo[1])
 
     @property
     def steps_left(self) -> int:
