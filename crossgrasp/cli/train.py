@@ -30,7 +30,10 @@ def add_parser(verbs) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from crossgrasp.training import build_run, load_train_config, train
+    from crossgrasp.training.distill import is_distill_recipe
 
+    if is_distill_recipe(args.recipe):
+        return _distill(args)
     cfg = load_train_config(args.recipe, args.overrides)
     result = train(build_run(cfg, progress=not args.no_progress), resume=args.resume, progress=not args.no_progress)
     if result["stopped"]:
@@ -44,5 +47,20 @@ def run(args: argparse.Namespace) -> int:
         f"{cfg.checkpoint.out}: {result['frames']} frames, {result['updates']} updates, {result['episodes']} episodes "
         f"({result['successes']} lifted), demo transitions {result['demo_transitions']}; "
         + ", ".join(f"{k} {result[k]:.3g}" for k in ("loss_actor", "loss_qvalue", "alpha") if k in result)
+    )
+    return 0
+
+
+def _distill(args: argparse.Namespace) -> int:
+    """A ``kind: distill`` recipe: DAgger rounds (`crossgrasp.training.distill`)."""
+    from crossgrasp.training.distill import distill, load_distill_config
+
+    cfg = load_distill_config(args.recipe, args.overrides)
+    result = distill(cfg, resume=args.resume, progress=not args.no_progress)
+    last = result["last"] or {}
+    val = {h: v["success_rate"] for h, v in last.get("validation", {}).items() if "success_rate" in v}
+    print(
+        f"{cfg.out}: {result['rounds']} rounds, {result['episodes']} episodes, {result['updates']} cloning updates; "
+        f"last round's validation success: " + (", ".join(f"{h} {r:.3f}" for h, r in val.items()) or "none")
     )
     return 0

@@ -43,7 +43,9 @@ __all__ = [
     "StratifiedSampler",
     "is_stop",
     "is_terminal",
+    "load_buffers",
     "make_buffer",
+    "save_buffers",
     "transition_bytes",
 ]
 
@@ -237,15 +239,7 @@ class DemoSeededReplay:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write both buffers under `path` (a folder), replacing an older copy in one rename."""
-        from crossgrasp.io import atomic_dir
-
-        with atomic_dir(path) as tmp:
-            lines = []
-            for name, rb in (("env", self.env), ("demo", self.demo)):
-                if len(rb):
-                    rb.dumps(tmp / name)
-                lines.append(f"{name} {len(rb)} {rb.storage.max_size} {_checksum(rb)}")
-            (tmp / "sizes.txt").write_text("\n".join(lines) + "\n")
+        save_buffers(path, {"env": self.env, "demo": self.demo})
 
     def load(self, path: str | os.PathLike, parts: tuple[str, ...] = ("env", "demo")) -> None:
         """Read buffers written by `save` (into buffers of any capacity that holds them); `parts` picks which
@@ -255,45 +249,68 @@ class DemoSeededReplay:
             FileNotFoundError: `path` is not a saved replay.
             ValueError: a buffer does not fit, or what was read back differs from what was saved (sizes, checksum).
         """
-        path = Path(path)
-        sizes_file = path / "sizes.txt"
-        if not sizes_file.exists():
-            from crossgrasp.io import old_dir
+        load_buffers(path, {k: rb for k, rb in (("env", self.env), ("demo", self.demo)) if k in parts})
+        if "demo" in parts:
+            self.demo_stops.sampler.loads(path)
 
-            old = old_dir(path)
-            hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
-            raise FileNotFoundError(f"{path} is not a saved DemoSeededReplay: {sizes_file} is missing{hint}")
-        sizes = {}
-        for line in sizes_file.read_text().split("\n"):
-            if line.strip():
-                name, n, *rest = line.split()
-                cap = int(rest[0]) if rest else int(n)
-                sizes[name] = (int(n), cap, int(rest[1]) if len(rest) > 1 else None)
-        for name, rb in (("env", self.env), ("demo", self.demo)):
-            if name not in parts:
-                continue
-            n, cap, checksum = sizes.get(name, (0, 0, None))
-            if n > rb.storage.max_size:
-                raise ValueError(
-                    f"{path}: the saved {name} buffer holds {n} transitions, more than this buffer's {rb.storage.max_size}"
-                )
-            if n == 0:
-                continue
-            try:
-                if cap == rb.storage.max_size:
-                    rb.loads(path / name)
-                else:  # TorchRL reads a storage back only at its own size: read it so, then copy its content over
-                    tmp = make_buffer(cap)
-                    tmp.loads(path / name)
-                    rb.extend(tmp.storage[:n])
-            except (RuntimeError, OSError, KeyError) as exc:
-                raise ValueError(f"{path}: the saved {name} buffer cannot be read back: {exc}") from exc
-            if len(rb) != n:
-                raise ValueError(f"{path}: the {name} buffer read back {len(rb)} transitions, the file says {n}")
-            if checksum is not None and _checksum(rb) != checksum:
-                raise ValueError(
-                    f"{path}: the {name} buffer's content differs from what was saved (checksum); the files are "
-                    "truncated or damaged: resume from an intact run folder"
-                )
-            if name == "demo":
-                self.demo_stops.sampler.loads(path)
+
+def save_buffers(path: str | os.PathLike, buffers: dict[str, TensorDictReplayBuffer]) -> None:
+    """Write named buffers under `path` (a folder, TorchRL's `dumps` for each) with their sizes and checksums, replacing
+    an older copy in one rename (`crossgrasp.io.atomic_dir`)."""
+    from crossgrasp.io import atomic_dir
+
+    with atomic_dir(path) as tmp:
+        lines = []
+        for name, rb in buffers.items():
+            if len(rb):
+                rb.dumps(tmp / name)
+            lines.append(f"{name} {len(rb)} {rb.storage.max_size} {_checksum(rb)}")
+        (tmp / "sizes.txt").write_text("\n".join(lines) + "\n")
+
+
+def load_buffers(path: str | os.PathLike, buffers: dict[str, TensorDictReplayBuffer]) -> None:
+    """Read the named buffers written by `save_buffers` into `buffers` (of any capacity that holds them; a name not
+    saved stays empty).
+
+    Raises:
+        FileNotFoundError: `path` is not a saved set of buffers.
+        ValueError: a buffer does not fit, or what was read back differs from what was saved (sizes, checksum).
+    """
+    path = Path(path)
+    sizes_file = path / "sizes.txt"
+    if not sizes_file.exists():
+        from crossgrasp.io import old_dir
+
+        old = old_dir(path)
+        hint = f" (an interrupted save left {old}; rename it to {path})" if old.exists() else ""
+        raise FileNotFoundError(f"{path} is not a saved replay: {sizes_file} is missing{hint}")
+    sizes = {}
+    for line in sizes_file.read_text().split("\n"):
+        if line.strip():
+            name, n, *rest = line.split()
+            cap = int(rest[0]) if rest else int(n)
+            sizes[name] = (int(n), cap, int(rest[1]) if len(rest) > 1 else None)
+    for name, rb in buffers.items():
+        n, cap, checksum = sizes.get(name, (0, 0, None))
+        if n > rb.storage.max_size:
+            raise ValueError(
+                f"{path}: the saved {name} buffer holds {n} transitions, more than this buffer's {rb.storage.max_size}"
+            )
+        if n == 0:
+            continue
+        try:
+            if cap == rb.storage.max_size:
+                rb.loads(path / name)
+            else:  # TorchRL reads a storage back only at its own size: read it so, then copy its content over
+                tmp = make_buffer(cap)
+                tmp.loads(path / name)
+                rb.extend(tmp.storage[:n])
+        except (RuntimeError, OSError, KeyError) as exc:
+            raise ValueError(f"{path}: the saved {name} buffer cannot be read back: {exc}") from exc
+        if len(rb) != n:
+            raise ValueError(f"{path}: the {name} buffer read back {len(rb)} transitions, the file says {n}")
+        if checksum is not None and _checksum(rb) != checksum:
+            raise ValueError(
+                f"{path}: the {name} buffer's content differs from what was saved (checksum); the files are "
+                "truncated or damaged: resume from an intact run folder"
+            )

@@ -1,0 +1,163 @@
+"""DAgger distillation (crossgrasp.training.distill): the smoke recipe end to end, its resume, the mixed-K loss."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from crossgrasp import keys
+from crossgrasp.training.distill import (
+    DistillRun,
+    LabelBuffer,
+    collect_episode,
+    distill,
+    load_distill_config,
+    mixed_loss,
+)
+
+
+def _config(tmp_path, *overrides):
+    return load_distill_config("train/distill_smoke", [f"out={tmp_path / 'run'}", *overrides])
+
+
+def _held_out(run: DistillRun, hand: str, seed: int):
+    """Teacher-labelled states of one episode the run never saw (the teacher acting throughout)."""
+    h = run.hands[hand]
+    rows, _ = collect_episode(
+        h.env, h.teacher, run.student, h.store, seed=seed, teacher_share=1.0, rng=np.random.default_rng(0)
+    )
+    return rows
+
+
+def _agreement_error(run: DistillRun, hand: str, rows) -> float:
+    with torch.no_grad():
+        return float(run.losses[hand](rows.clone())["loss_bc"])
+
+
+def test_a_short_dagger_run_brings_the_student_closer_to_the_teacher_on_held_out_states(tmp_path):
+    cfg = _config(tmp_path, "rounds.updates=60", "rounds.episodes=3", "validation.objects=[]")
+    run = DistillRun(cfg)
+    held = {h: _held_out(run, h, seed=987_654) for h in cfg.hands}
+    before = {h: _agreement_error(run, h, held[h]) for h in cfg.hands}
+    result = distill(cfg)
+    after_run = DistillRun(cfg)
+    after_run.load()
+    after = {h: _agreement_error(after_run, h, held[h]) for h in cfg.hands}
+    assert result["rounds"] == 2 and result["updates"] == 120
+    for h in cfg.hands:
+        assert after[h] < 0.7 * before[h], (h, before[h], after[h])
+
+
+def test_the_aggregated_buffer_round_trips_through_a_resume_and_a_phase_is_not_run_twice(tmp_path, monkeypatch):
+    cfg = _config(tmp_path)
+    calls = {"collect": 0}
+    collect, clone = DistillRun.collect, DistillRun.clone
+
+    def counting_collect(self):
+        calls["collect"] += 1
+        return collect(self)
+
+    def failing_clone(self):
+        raise KeyboardInterrupt  # killed after the first round's collection was checkpointed
+
+    monkeypatch.setattr(DistillRun, "collect", counting_collect)
+    monkeypatch.setattr(DistillRun, "clone", failing_clone)
+    with pytest.raises(KeyboardInterrupt):
+        distill(cfg)
+    saved = DistillRun(cfg)
+    saved.load()
+    assert saved.state["round"] == 0 and saved.state["phase"] == "clone" and calls["collect"] == 1
+    stored = {h: b.storage[: len(b)].clone() for h, b in saved.buffer.buffers.items()}
+    assert sum(len(v) for v in stored.values()) > 0
+
+    monkeypatch.setattr(DistillRun, "clone", clone)
+    with pytest.raises(FileExistsError, match="--resume"):
+        distill(cfg)
+    result = distill(cfg, resume=True)
+    assert result["rounds"] == 2 and calls["collect"] == 2  # round 0's collection was not run again
+    final = DistillRun(cfg)
+    final.load()
+    for h, rows in stored.items():  # what round 0 collected is still there, bit for bit, before round 1's states
+        n = len(rows)
+        again = final.buffer.buffers[h].storage[:n]
+        for k in (keys.S_KEY, keys.IBS, "action"):
+            assert torch.equal(again[k], rows[k])
+    assert final.buffer.sizes() != {h: len(r) for h, r in stored.items()}  # round 1 added states
+
+
+def test_a_resume_with_other_settings_is_refused(tmp_path):
+    from crossgrasp.io import CheckpointError
+
+    cfg = _config(tmp_path, "rounds.rounds=1")
+    distill(cfg)
+    other = _config(tmp_path, "rounds.rounds=2", "buffer_capacity=3000")
+    with pytest.raises(CheckpointError, match="buffer_capacity"):
+        distill(other, resume=True)
+
+
+def test_mixed_hand_batches_give_the_loss_of_the_hands_batches_taken_separately(tmp_path):
+    """Shadow (K = 5) and Allegro (K = 4) in one batch: the loss is the size-weighted mean of each hand's loss on its
+    own part, so is its gradient, and the two actors share one network (an update on Allegro's states moves
+    Shadow's actions)."""
+    cfg = _config(tmp_path, "validation.objects=[]")
+    run = DistillRun(cfg)
+    parts = {h: _held_out(run, h, seed=11)[:12] for h in cfg.hands}
+    assert parts["shadow"][keys.S_KEY].shape[-1] != parts["allegro"][keys.S_KEY].shape[-1]  # K differs
+    net = list(run.student.parameters())
+
+    def grads(loss):
+        return torch.autograd.grad(loss, net, allow_unused=True)
+
+    mixed, per_hand = mixed_loss(run.losses, parts)
+    separate = {h: run.losses[h](td)["loss_bc"] for h, td in parts.items()}
+    n = {h: td.shape[0] for h, td in parts.items()}
+    weighted = sum(n[h] * separate[h] for h in parts) / sum(n.values())
+    assert torch.allclose(mixed, weighted) and per_hand == pytest.approx(
+        {h: float(v.detach()) for h, v in separate.items()}
+    )
+    g_mixed, g_sep = grads(mixed), grads(weighted)
+    for a, b in zip(g_mixed, g_sep, strict=True):
+        assert (a is None and b is None) or torch.allclose(a, b, atol=1e-7)
+
+    probe = parts["shadow"][:4]
+    before = run.student.act("shadow", probe)
+    opt = torch.optim.SGD(run.student.parameters(), lr=0.5)
+    opt.zero_grad()
+    run.losses["allegro"](parts["allegro"])["loss_bc"].backward()
+    opt.step()
+    assert not np.allclose(before, run.student.act("shadow", probe))
+
+
+def test_the_label_buffer_keeps_the_ibs_in_half_precision_and_samples_every_hand(tmp_path):
+    from tensordict import TensorDict
+
+    buf = LabelBuffer(["a", "b"], 100, [keys.S_KEY, keys.IBS], folder=tmp_path / "mm")
+    for h, k in (("a", 5), ("b", 4)):
+        td = TensorDict(
+            {
+                keys.S_KEY: torch.randn(30, 6 * (k + 1)),
+                keys.IBS: torch.randn(30, 8, 3),
+                "action": torch.randn(30, 6 * k + 7),
+            },
+            [30],
+        )
+        buf.extend(h, td)
+    assert buf.buffers["a"].storage[:1][keys.IBS].dtype == torch.float16
+    batch = buf.sample(40)
+    assert set(batch) == {"a", "b"} and sum(td.shape[0] for td in batch.values()) == 40
+    assert batch["a"][keys.IBS].dtype == torch.float32
+    per_state = buf.bytes_per_state()
+    assert per_state == 36 * 4 + 8 * 3 * 2 + 37 * 4  # s_key and the label in float32, the IBS in float16
+
+
+def test_the_recipe_refuses_a_validation_object_that_has_grasps(tmp_path):
+    from crossgrasp.demos.store import GraspStore
+
+    shadow = sorted(n for n, g in GraspStore("data/grasps", "shadow").scan().items() if len(g))
+    cfg = _config(tmp_path, f"validation.objects=[{shadow[0]}]")
+    with pytest.raises(ValueError, match="validation split must hold objects no teacher"):
+        DistillRun(cfg)
+    assert dataclasses.replace(cfg, validation=dataclasses.replace(cfg.validation, objects=())).validation.objects == ()
