@@ -161,3 +161,21 @@ def test_the_recipe_refuses_a_validation_object_that_has_grasps(tmp_path):
     with pytest.raises(ValueError, match="validation split must hold objects no teacher"):
         DistillRun(cfg)
     assert dataclasses.replace(cfg, validation=dataclasses.replace(cfg.validation, objects=())).validation.objects == ()
+
+
+def test_a_held_out_hand_is_validated_zero_shot_and_never_trained_on(tmp_path):
+    cfg = _config(tmp_path, "hands=[shadow]", "held_out=[allegro]", "rounds.rounds=1")
+    result = distill(cfg)
+    val = result["last"]["validation"]
+    assert val["allegro"]["held_out"] and not val["shadow"]["held_out"] and val["allegro"]["episodes"] == 1
+    run = DistillRun(cfg)
+    run.load()
+    assert set(run.buffer.sizes()) == {"shadow"}  # no state of the held-out hand was collected
+    with pytest.raises(Exception, match="held_out"):
+        _config(tmp_path, "hands=[shadow, allegro]", "held_out=[allegro]")
+
+
+@pytest.mark.parametrize("name", ["distill", "distill_loo_allegro", "distill_loo_schunk_svh", "distill_smoke"])
+def test_the_shipped_distillation_recipes_load(name):
+    cfg = load_distill_config(f"train/{name}")
+    assert cfg.kind == "distill" and cfg.hands and not set(cfg.hands) & set(cfg.held_out)

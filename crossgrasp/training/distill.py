@@ -108,12 +108,14 @@ class ValidationSettings:
         poses: indices into the 24 fixed test poses.
         max_steps: the episode cap.
         seed: the episodes' seed (each episode reseeded on its own: any subset gives the records it has in the whole).
+        every: validate after every this many rounds (and after the last).
     """
 
     objects: tuple[str, ...] = ()
     poses: tuple[int, ...] = (0, 8, 16)
     max_steps: int = setting(200, ge=1)
     seed: int = 4242
+    every: int = setting(1, ge=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +125,7 @@ class DistillConfig:
     Attributes:
         kind: "distill" (what tells `crossgrasp train` that this recipe is not a SAC one).
         hands: the training hands (default: the five shipped); each episode draws one.
+        held_out: hands never trained on, validated beside them zero-shot through their adapters (leave-one-hand-out).
         objects: the object set (the training objects are those with grasps of the hand in `store`).
         object_limit: only the first this many of each hand's training objects.
         store: the grasp stores' root.
@@ -142,6 +145,7 @@ class DistillConfig:
 
     kind: str = setting("distill", choices=("distill",))
     hands: tuple[str, ...] = SHIPPED_HANDS
+    held_out: tuple[str, ...] = ()
     objects: str = "train"
     object_limit: int | None = None
     store: str = "data/grasps"
@@ -164,6 +168,9 @@ class DistillConfig:
             raise ValueError("hands: name at least one training hand")
         if len(set(self.hands)) != len(self.hands):
             raise ValueError(f"hands: {list(self.hands)} names a hand twice")
+        both = sorted(set(self.hands) & set(self.held_out))
+        if both:
+            raise ValueError(f"held_out: {both} are training hands too; a held-out hand is one the run never trains on")
 
 
 def load_distill_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> DistillConfig:
@@ -422,7 +429,18 @@ class DistillRun:
                     split="test", max_steps=config.validation.max_steps, sim=config.sim,
                 )  # fmt: skip
             self.hands[spec.name] = _Hand(spec, store, env, teacher, val_env)
-        self.student = Student([h.spec for h in self.hands.values()], config.model)
+        self.held_out: dict[str, _Hand] = {}
+        for name in config.held_out:
+            spec = load_hand(name)
+            val_env = None
+            if val:
+                val_env = make_grasp_env(
+                    spec, config.observation, full.subset(val), config.validation.seed, adapter=self._adapter(spec),
+                    split="test", max_steps=config.validation.max_steps, sim=config.sim,
+                )  # fmt: skip
+            self.held_out[spec.name] = _Hand(spec, None, None, None, val_env)
+        specs = [h.spec for h in (*self.hands.values(), *self.held_out.values())]
+        self.student = Student(specs, config.model)
         for name, h in self.hands.items():  # materialise lazy shapes
             with torch.no_grad():
                 self.student[name](h.env.reset())
@@ -482,7 +500,8 @@ class DistillRun:
         payload = load_payload(self.out / "checkpoint.pt", "crossgrasp-distill-1", "a distillation checkpoint",
                                weights_only=False)  # fmt: skip
         saved, now = payload.get("recipe", {}), _recipe(self.config)
-        changed = [k for k in ("hands", "objects", "observation", "model", "buffer_capacity") if saved.get(k) != now[k]]
+        fixed = ("hands", "held_out", "objects", "observation", "model", "buffer_capacity")
+        changed = [k for k in fixed if saved.get(k) != now[k]]
         if changed:
             from crossgrasp.io import CheckpointError
 
@@ -547,17 +566,18 @@ class DistillRun:
         return {k: float(np.mean(v)) for k, v in sums.items()}
 
     def validate(self) -> dict:
-        """The deterministic student on the validation episodes, per hand."""
+        """The deterministic student on the validation episodes, per hand (the held-out hands marked ``held_out``)."""
         from crossgrasp.eval.episodes import evaluate_policy, test_episodes
 
         v = self.config.validation
         out = {}
-        for name, h in self.hands.items():
+        for name, h in (*self.hands.items(), *self.held_out.items()):
             if h.val_env is None:
                 continue
             episodes = test_episodes(len(v.objects), list(v.poses))
             result = evaluate_policy(self.student[name], h.val_env, episodes, episode_seed=v.seed)
             out[name] = {k: val for k, val in result.items() if k != "records"}
+            out[name]["held_out"] = name in self.held_out
         return out
 
 
@@ -600,7 +620,9 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
             st["seconds"] += time.perf_counter() - t0
             run.save()
             t0 = time.perf_counter()
-        entry["validation"] = run.validate()
+        last = st["round"] + 1 == config.rounds.rounds
+        if last or (st["round"] + 1) % config.validation.every == 0:
+            entry["validation"] = run.validate()
         folder = run.out / "policies" / f"round-{st['round']:03d}"
         entry["policy"] = str(run.save_policy(folder, {"round": st["round"], "updates": st["updates"]}))
         st["history"].append(st.pop("current"))

@@ -1,0 +1,38 @@
+# distill without schunk_svh (leave-one-hand-out): the recipe of distill.yaml with schunk_svh held out of training and validated
+# zero-shot beside the four training hands (crossgrasp.training.distill).
+#   crossgrasp train recipes/train/distill_loo_schunk_svh.yaml            # starts runs/distill/loo_schunk_svh
+#   crossgrasp train recipes/train/distill_loo_schunk_svh.yaml --resume   # every chunk after the first
+# Smaller than the paper (labelled wherever its numbers appear): IBS v = 10 and 512 points instead of 20 and 4096, the
+# CPU-sized transformer (crossgrasp.models.ModelConfig defaults). The student is the paper's network; what differs from
+# the paper is how it learns (DAgger from a teacher instead of 800k SAC updates; CrossDex, ICLR 2025, does the same).
+# Memory: a labelled state keeps s_key, the IBS in float16 and the label (LabelBuffer.bytes_per_state; BENCHMARKS.md),
+# ~16 KiB at 512 IBS points: the four buffers at capacity (4 x 100k) ~ 6.1 GiB of memory-mapped disk, each round's
+# checkpoint a copy of them (runs/distill/loo_schunk_svh/buffer).
+kind: distill
+hands: [shadow, allegro, mano, rutgers]
+held_out: [schunk_svh]       # leave-one-hand-out: validated zero-shot through its adapter, never trained on
+objects: train
+store: data/grasps
+adapters: checkpoints/adapters
+seed: 20240
+observation:
+  ibs: {v: 10, num_points: 512, radius: 0.18}
+  num_surface_points: 4000
+model: {}
+rounds:
+  rounds: 20
+  episodes: 40             # per round, over the four training hands
+  teacher_share: [1.0, 0.5, 0.25, 0.0]   # DAgger's beta per round; 0 from the fourth round on
+  updates: 2000
+  batch_size: 64
+  lr: 3.0e-4
+  stop_weight: 1.0
+  stop_share: 0.125
+buffer_capacity: 100000
+validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
+  objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
+  poses: [0, 8, 16]        # 48 objects x 3 poses = 144 episodes per hand
+  max_steps: 200
+env:
+  max_steps: 200
+out: runs/distill/loo_schunk_svh
