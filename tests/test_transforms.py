@@ -170,6 +170,23 @@ def test_adapter_inverse_maps_policy_actions_to_joint_actions():
     assert env.transform.inv(zero)["action"].abs().max() < 1e-6
 
 
+def test_an_experts_joint_action_under_the_override_key_goes_to_the_env_unchanged():
+    """DAgger's teacher acts in joint space beside a key point policy: its action under ``expert_env_action`` reaches
+    the env instead of the adapter's; a wrong size is refused; without the key the adapter acts."""
+    env = TransformedEnv(_toy(), AdapterTransform(HAND))
+    C = load_hand(HAND).dof
+    td = env.reset()
+    td["action"] = env.action_spec.rand()
+    expert = torch.linspace(-0.001, 0.001, C + 7)
+    td["expert_env_action"] = expert
+    torch.testing.assert_close(env.transform.inv(td.clone())["action"], expert)
+    adapted = env.transform.inv(td.exclude("expert_env_action"))["action"]
+    assert not torch.allclose(adapted, expert)
+    td["expert_env_action"] = torch.zeros(C)
+    with pytest.raises(ValueError, match="expert_env_action"):
+        env.transform.inv(td.clone())
+
+
 def test_adapter_moves_key_points_toward_the_request():
     """Through the env: asking the index fingertip to move along the palm normal moves it that way."""
     env = TransformedEnv(_toy(), Compose(_kp(), AdapterTransform(HAND)))

@@ -42,7 +42,8 @@ MANO, Rutgers) (BENCHMARKS.md, "Teacher"); the reported rates are on seeds 1000 
 (`teacher_config`, `HAND_SETTINGS`; no shipped hand does).
 
 Every step is returned twice: the env's joint-space action [dp, dr, dq, stop] within its bounds, and the policy-side
-action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame, dp, dr, stop]
+action the student learns [per-finger key point displacements FK(q + dq) - FK(q) in the hand frame at the measured
+joints q, dp, dr, stop]
 (`crossgrasp.layout.ActionLayout`). The grasp is chosen among the object's stored grasps as the one reachable soonest
 from the current state (estimated steps of the reach; grasps whose hand would go below the table where the object
 now lies are skipped), at `reset`, after a retreat, and whenever the current one becomes unreachable.
@@ -437,7 +438,11 @@ class GraspTeacher:
         q_open = self.grasps[3][self.index]
         q_grasp = q_open + cfg.close_fraction * (q_grasp - q_open)
         q_grasp = np.clip(q_grasp + self.pressed * cfg.squeeze_step * self.closing, self.lower, self.upper)
-        there = np.abs(state.q_target - q_grasp).max() <= 1e-6
+        there = np.abs(state.q_target - q_grasp).max() <= cfg.close_tolerance
+        if not there and cfg.close_keypoints > 0:
+            with torch.no_grad():
+                kp = self.kin.key_points(torch.as_tensor(np.stack([state.q_target, q_grasp]))).numpy()
+            there = np.abs(kp[0] - kp[1]).max() <= cfg.close_keypoints
         if self.stops_sent:  # the env refused the stop: squeeze on
             q_next = np.clip(state.q_target + cfg.squeeze_step * self.closing, self.lower, self.upper)
             self.stops_sent += 1
@@ -471,6 +476,16 @@ class GraspTeacher:
                 return action
             self.waited += 1
         return self._move(state, G, q_grasp, "close", stop=-1.0)
+
+    def _joint_share(self, q: np.ndarray, goal: np.ndarray) -> float:
+        """The share of the way from joints q to `goal` that one step's joint bound covers (in key point space, one
+        key point bound, with `close_keypoints`: through an adapter what the key points leave free never converges)."""
+        L = self.layout
+        if self.cfg.close_keypoints > 0:
+            with torch.no_grad():
+                kp = self.kin.key_points(torch.as_tensor(np.stack([q, goal]))).numpy()
+            return L.max_keypoint / max(np.abs(kp[0] - kp[1]).max(), 1e-9)
+        return L.max_joint / max(np.abs(goal - q).max(), 1e-9)
 
     def _stop_move(self, state, G, q_grasp, move: str) -> TeacherAction:
         """The stop toward (hand pose G, joints q_grasp) varied by one of `STOP_MOVES` (`TeacherConfig.stop_moves`)."""
@@ -519,7 +534,7 @@ class GraspTeacher:
             1.0,
             math.sqrt(3) * m * L.max_translation / max(path, 1e-9),
             math.sqrt(3) * m * L.max_rotation / max(np.linalg.norm(rot), 1e-9),
-            m * L.max_joint / max(np.abs(q_open - state.q_target).max(), 1e-9),
+            m * self._joint_share(state.q_target, q_open),
         )
         for _ in range(4):  # shrink f until the step's root translation and rotation fit their per-coordinate bounds
             target = _pose(H[:3, :3] @ rotvec_to_matrix(f * rot), np.zeros(3))
@@ -583,8 +598,13 @@ class GraspTeacher:
                 break
             dq = dq * (0.999 * m * L.max_keypoint / big)
             disp = self._key_point_step(state.q_target, dq)
+        # the label: the same joint change as key point displacements at the measured joints, where the policy's
+        # observation and the adapter that turns its action back into joint changes stand (in contact the fingers
+        # lag their targets by up to ~1 rad, and the displacement of a change depends on where it is taken)
+        label = self._key_point_step(state.q, dq)
+        label *= min(1.0, m * L.max_keypoint / max(np.abs(label).max(), 1e-12))
         env_action = ActionLayout.join_env(dp, dr, dq, [stop])
-        policy_action = ActionLayout.join_policy(disp, dp, dr, [stop])
+        policy_action = ActionLayout.join_policy(label, dp, dr, [stop])
         return TeacherAction(env_action, policy_action, phase, self.index)
 
     def _key_point_step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:

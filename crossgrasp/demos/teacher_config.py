@@ -30,6 +30,11 @@ class TeacherConfig:
         line_tolerance, angle_tolerance: the palm is on the approach line within this lateral offset and angle.
         arrive_tolerance, arrive_angle: the hand is at the grasp within these.
         track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
+        close_tolerance, close_keypoints: the joint targets within `close_tolerance` of the grasp's (rad, every joint),
+            or (when `close_keypoints` > 0) their key points within `close_keypoints` of the grasp's (m, every
+            coordinate), have closed. A teacher whose steps reach the env through an adapter (DAgger's collection:
+            key point displacements turned into joint changes) needs the key point test: its joint targets never
+            land on the grasp's, as key points do not see every joint (what they leave free drifts).
         settle_steps: at most this many steps waiting at the grasp for the joints to track.
         min_settle_steps, still_distance: before the stop, wait at least `min_settle_steps` with the joint targets at
             the grasp's, until the object moves less than `still_distance` per step (the defaults: off; waiting
@@ -105,6 +110,8 @@ class TeacherConfig:
     arrive_tolerance: float = setting(0.003, gt=0)
     arrive_angle: float = setting(0.05, gt=0)
     track_tolerance: float = setting(0.05, gt=0)
+    close_tolerance: float = setting(1e-6, gt=0)
+    close_keypoints: float = setting(0.0, ge=0)
     settle_steps: int = setting(8, ge=0)
     min_settle_steps: int = setting(0, ge=0)
     still_distance: float = setting(1.0, gt=0)

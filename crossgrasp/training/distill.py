@@ -60,6 +60,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 SHIPPED_HANDS = ("shadow", "schunk_svh", "allegro", "mano", "rutgers")
+OVERRIDE = "expert_env_action"  # the AdapterTransform's joint-space override (its default `override_key`)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +77,8 @@ class RoundSettings:
         lr: the student's Adam learning rate.
         stop_weight: the cloning loss's stop term (`BCLoss`).
         stop_share: the share of each hand's part of a batch drawn from its stop labels (they are ~1 in 100 states).
+        teacher_in: how the teacher's steps reach the env: "joints" (its joint-space action, past the adapter) or
+            "adapter" (its policy-side action, through the adapter as the student's).
     """
 
     rounds: int = setting(20, ge=1)
@@ -86,6 +89,7 @@ class RoundSettings:
     lr: float = setting(3e-4, gt=0)
     stop_weight: float = setting(1.0, ge=0)
     stop_share: float = setting(0.125, ge=0, lt=1)
+    teacher_in: str = setting("joints", choices=("joints", "adapter"))
 
     def __post_init__(self) -> None:
         if not self.teacher_share or any(not 0.0 <= b <= 1.0 for b in self.teacher_share):
@@ -328,8 +332,15 @@ def mixed_loss(losses: dict, batch: dict[str, TensorDictBase]) -> tuple[torch.Te
 
 
 # -- collection ---------------------------------------------------------------------------------------------------
-def collect_episode(env, teacher, student: Student, store, *, seed: int, teacher_share: float, rng) -> tuple:
+def collect_episode(
+    env, teacher, student: Student, store, *, seed: int, teacher_share: float, rng, teacher_in: str = "joints"
+) -> tuple:
     """One episode of the teacher / student mixture in `env` (a TransformedEnv with the hand's adapter).
+
+    The student's steps go through the adapter; the teacher's steps too with `teacher_in` "adapter" (its policy-side
+    action), or, with "joints", as its own joint-space action (the AdapterTransform's override), so that the
+    teacher's part of the mixture follows the teacher's path (through an adapter the teacher lifted 4-7 of 12 Shadow
+    episodes against its 91 %; BENCHMARKS.md "Distillation").
 
     Returns:
         (the visited states [T] with the teacher's label under ``"action"``, info: object, hand, success, stopped,
@@ -345,12 +356,16 @@ def collect_episode(env, teacher, student: Student, store, *, seed: int, teacher
     rows, by_teacher = [], 0
     obs_keys = student[hand].in_keys
     while True:
-        label = teacher.act(TeacherState.from_env(env)).policy_action
+        step = teacher.act(TeacherState.from_env(env))
+        label = step.policy_action
         row = td.select(*obs_keys).clone()
         row.set("action", torch.as_tensor(label, dtype=torch.float32))
         rows.append(row)
+        td = td.exclude(OVERRIDE)
         if rng.random() < teacher_share:
             action, by_teacher = label, by_teacher + 1
+            if teacher_in == "joints":
+                td.set(OVERRIDE, torch.as_tensor(step.env_action, dtype=torch.float32))
         else:
             action = student.act(hand, td)
         td.set("action", torch.as_tensor(action, dtype=torch.float32))
@@ -541,8 +556,9 @@ class DistillRun:
             h = self.hands[names[int(self.rng.integers(len(names)))]]
             seed = int(self.rng.integers(2**31))
             rows, info = collect_episode(
-                h.env, h.teacher, self.student, h.store, seed=seed, teacher_share=share, rng=self.rng
-            )
+                h.env, h.teacher, self.student, h.store, seed=seed, teacher_share=share, rng=self.rng,
+                teacher_in=cfg.rounds.teacher_in,
+            )  # fmt: skip
             self.buffer.extend(h.spec.name, rows)
             records.append(info)
         return records

@@ -50,6 +50,9 @@ class AdapterTransform(Transform):
         action_key: the policy's action; env_action_key: the env's (the same key by default: the env then sees the joint
             action while the data the collector returns, and the replay buffer stores, keep the policy's action).
         qpos_key: the current joint angles, read from the data the policy acted on.
+        override_key: where the data holds a joint-space action under this key (an expert acting in joint space
+            beside a policy, e.g. DAgger's teacher), the env gets that action instead of the adapter's (checked for
+            its size and finite values); the policy's action stays in the data.
     """
 
     def __init__(
@@ -64,6 +67,7 @@ class AdapterTransform(Transform):
         action_key: str = "action",
         env_action_key: str = "action",
         qpos_key: str = keys.QPOS,
+        override_key: str = "expert_env_action",
     ) -> None:
         super().__init__(in_keys=[], out_keys=[], in_keys_inv=[env_action_key], out_keys_inv=[action_key])
         for name, v in (("max_keypoint", max_keypoint), ("max_translation", max_translation),
@@ -72,7 +76,7 @@ class AdapterTransform(Transform):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
         self.kin = resolve_kinematics(hand, 2000, torch.float32)
         self.adapter = adapter if adapter is not None else JacobianAdapter(self.kin)
-        self.qpos_key, self.max_joint = qpos_key, max_joint
+        self.qpos_key, self.max_joint, self.override_key = qpos_key, max_joint, override_key
         self.layout = ActionLayout(
             max_keypoint=max_keypoint, max_translation=max_translation, max_rotation=max_rotation, max_joint=max_joint
         )
@@ -116,6 +120,16 @@ class AdapterTransform(Transform):
         action = require(tensordict, self.out_keys_inv[0], who, "the policy writes it")
         qpos = require(tensordict, self.qpos_key, who, "the env's observation; keep it in the data the policy reads")
         batch = batch_of(tensordict, self.out_keys_inv[0], 1, who, "the policy writes it")
+        override = tensordict.get(self.override_key, None) if self.override_key else None
+        if override is not None:
+            want = self.layout.env_dim(self.spec.dof)
+            if override.shape[-1] != want or not torch.isfinite(override).all():
+                raise ValueError(
+                    f"{who}: {self.override_key!r} must be a finite joint-space action of size C+7 = {want} for "
+                    f"{self.spec.name!r}, got shape {tuple(override.shape)}"
+                )
+            tensordict.set(self.in_keys_inv[0], override.to(action.dtype))
+            return tensordict
         env_action = self.joint_action(flat(action, batch), flat(qpos, batch))
         tensordict.set(self.in_keys_inv[0], unflat(env_action.to(action.dtype), batch))
         return tensordict

@@ -21,6 +21,8 @@ rounds:
   teacher_share: [1.0, 0.0]
   updates: 10
   batch_size: 16
+teacher: [close_keypoints=0.005]   # the teacher's labels at the student's states: closed when the key points are
+                                   # within 5 mm of the grasp's (through an adapter the joints never land exactly)
 buffer_capacity: 2000
 validation:
   objects: [blob_001]
