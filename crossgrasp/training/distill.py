@@ -494,11 +494,14 @@ class DistillRun:
         return load_adapter(path, spec)
 
     # -- checkpoints ------------------------------------------------------------------------------------------------
-    def save(self) -> None:
+    def save(self, *, buffers: bool = True) -> None:
+        """The checkpoint: the buffers (after a collection; the other phases leave them as they were), then the
+        student, its optimiser, the random states and the counters."""
         from crossgrasp.io import atomic_torch_save, atomic_write_json
 
         self.out.mkdir(parents=True, exist_ok=True)
-        self.buffer.save(self.out / "buffer")
+        if buffers or not (self.out / "buffer" / "sizes.txt").exists():
+            self.buffer.save(self.out / "buffer")
         atomic_torch_save(
             {
                 "format": "crossgrasp-distill-1", "student": self.student.state_dict(),
@@ -634,7 +637,7 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
             entry["loss"] = run.clone()
             st["phase"] = "validate"
             st["seconds"] += time.perf_counter() - t0
-            run.save()
+            run.save(buffers=False)
             t0 = time.perf_counter()
         last = st["round"] + 1 == config.rounds.rounds
         if last or (st["round"] + 1) % config.validation.every == 0:
@@ -646,6 +649,6 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
         st["round"] += 1
         st["phase"] = "collect"
         st["seconds"] += time.perf_counter() - t0
-        run.save()
+        run.save(buffers=False)
     return {"rounds": st["round"], "episodes": st["episodes"], "updates": st["updates"],
             "last": st["history"][-1] if st["history"] else None}  # fmt: skip

@@ -6,8 +6,8 @@
 # CPU-sized transformer (crossgrasp.models.ModelConfig defaults). The student is the paper's network; what differs from
 # the paper is how it learns (DAgger from a teacher instead of 800k SAC updates; CrossDex, ICLR 2025, does the same).
 # Memory: a labelled state keeps s_key, the IBS in float16 and the label (LabelBuffer.bytes_per_state; BENCHMARKS.md),
-# ~16 KiB at 512 IBS points: the four buffers at capacity (4 x 100k) ~ 6.1 GiB of memory-mapped disk, each round's
-# checkpoint a copy of them (runs/distill/loo_schunk_svh/buffer).
+# 13.3 KiB at 512 IBS points: the four buffers at capacity (4 x 40k) ~ 2.0 GiB of memory-mapped disk; each collection's
+# checkpoint is a copy of them (runs/distill/loo_schunk_svh/buffer).
 kind: distill
 hands: [shadow, allegro, mano, rutgers]
 held_out: [schunk_svh]       # leave-one-hand-out: validated zero-shot through its adapter, never trained on
@@ -31,7 +31,7 @@ rounds:
   teacher_in: joints       # the teacher's steps in joint space, past the adapter (through it: 4 / 12 Shadow lifts)
 teacher: [close_keypoints=0.005]   # the teacher's labels at the student's states: closed when the key points are
                                    # within 5 mm of the grasp's (through an adapter the joints never land exactly)
-buffer_capacity: 100000
+buffer_capacity: 40000     # per hand: 20 rounds x 40 episodes x ~150 states fill ~24k each
 validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
   poses: [0, 8, 16]        # 48 objects x 3 poses = 144 episodes per hand
