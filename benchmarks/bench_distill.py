@@ -7,7 +7,7 @@ Collection: `DistillRun.collect` with the cpu recipe's observation and model (re
 acting (share 1; it steps in joint space past the adapter, the student's observation computed every step through the
 full transform chain, the teacher's label and look-aheads included), on Shadow and Allegro episodes; with 2 processes,
 two collections run at once and the frames of both count over the longer one's time. Cloning: `DistillRun.clone` on
-the states collected, batch 64 over both hands (a K = 5 and a K = 4 part each). Memory: `LabelBuffer.bytes_per_state`
+the states collected (of the hands the draws gave; the file records how many of each), batch 64. Memory: `LabelBuffer.bytes_per_state`
 (s_key and the label in float32, the IBS in float16).
 """
 
