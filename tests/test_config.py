@@ -20,9 +20,17 @@ from crossgrasp.training.config import load_train_config
 
 ROOT = Path(__file__).resolve().parent.parent
 
+
 # kind -> (its loader: (recipe, overrides) -> the config, a shipped recipe of the kind)
+def _load_train(recipe, overrides):
+    """A training recipe as `crossgrasp train` reads it: SAC (`TrainConfig`) or, with ``kind: distill``, DAgger."""
+    from crossgrasp.training.distill import is_distill_recipe, load_distill_config
+
+    return (load_distill_config if is_distill_recipe(recipe) else load_train_config)(recipe, overrides)
+
+
 KINDS = {
-    "train": (load_train_config, "train/smoke"),
+    "train": (_load_train, "train/smoke"),
     "synth": (lambda recipe, overrides: load_synth_recipe(recipe, overrides=overrides), "synth/shadow"),
     "transfer": (lambda recipe, overrides: load_transfer_recipe(recipe, overrides=overrides), "transfer/allegro"),
     "eval": (load_table1_recipe, "eval/table1"),
