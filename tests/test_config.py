@@ -16,21 +16,14 @@ from crossgrasp.adaptation.recipe import load_transfer_recipe
 from crossgrasp.config import ConfigError, list_recipes, recipe_path
 from crossgrasp.demos.recipe import load_synth_recipe
 from crossgrasp.eval.recipe import load_table1_recipe
-from crossgrasp.training.config import load_train_config
+from crossgrasp.training.distill import load_training_recipe
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 # kind -> (its loader: (recipe, overrides) -> the config, a shipped recipe of the kind)
-def _load_train(recipe, overrides):
-    """A training recipe as `crossgrasp train` reads it: SAC (`TrainConfig`) or, with ``kind: distill``, DAgger."""
-    from crossgrasp.training.distill import is_distill_recipe, load_distill_config
-
-    return (load_distill_config if is_distill_recipe(recipe) else load_train_config)(recipe, overrides)
-
-
 KINDS = {
-    "train": (_load_train, "train/smoke"),
+    "train": (load_training_recipe, "train/smoke"),  # SAC, or DAgger with kind: distill
     "synth": (lambda recipe, overrides: load_synth_recipe(recipe, overrides=overrides), "synth/shadow"),
     "transfer": (lambda recipe, overrides: load_transfer_recipe(recipe, overrides=overrides), "transfer/allegro"),
     "eval": (load_table1_recipe, "eval/table1"),

@@ -62,9 +62,9 @@ def test_a_readme_command_parses_and_its_recipe_loads(command, monkeypatch):
             assert (ROOT / value).exists(), f"{command}: {value} is not in the checkout"
     overrides = list(getattr(args, "overrides", []) or [])
     if args.verb == "train":
-        from crossgrasp.training.config import load_train_config
+        from crossgrasp.training.distill import load_training_recipe
 
-        load_train_config(args.recipe, overrides)
+        load_training_recipe(args.recipe, overrides)
     elif args.verb == "synth":
         from crossgrasp.demos.recipe import load_synth_recipe
 

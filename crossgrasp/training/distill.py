@@ -53,7 +53,9 @@ __all__ = [
     "Student",
     "collect_episode",
     "distill",
+    "is_distill_recipe",
     "load_distill_config",
+    "load_training_recipe",
     "mixed_loss",
 ]
 
@@ -184,6 +186,14 @@ def load_distill_config(path: str | Path, overrides: list[str] | tuple[str, ...]
         crossgrasp.config.ConfigError: the recipe or an override does not fit `DistillConfig`.
     """
     return load_config(DistillConfig, recipe_path(path, "train"), overrides)
+
+
+def load_training_recipe(path: str | Path, overrides: list[str] | tuple[str, ...] = ()):
+    """A training recipe as `crossgrasp train` reads it: a `DistillConfig` when it says ``kind: distill``, else the
+    SAC recipe's `TrainConfig`."""
+    from crossgrasp.training.config import load_train_config
+
+    return (load_distill_config if is_distill_recipe(path) else load_train_config)(path, overrides)
 
 
 def is_distill_recipe(path: str | Path) -> bool:
