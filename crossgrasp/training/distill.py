@@ -635,7 +635,7 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
             records = run.collect()
             st["episodes"] += len(records)
             entry["collect"] = {
-                "episodes": len(records), "teacher_success": float(np.mean([r["success"] for r in records])),
+                "episodes": len(records), "lifted": float(np.mean([r["success"] for r in records])),
                 "teacher_steps": float(np.mean([r["teacher_steps"] for r in records])),
                 "states": run.buffer.sizes(),
             }  # fmt: skip
