@@ -35,7 +35,8 @@ validation:                # training-distribution objects no grasp store holds 
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
   poses: [0, 8, 16]        # 48 objects x 3 poses = 144 episodes per hand
   max_steps: 200
-  every: 4                 # rounds: one validation is ~720 episodes (~30 min of one core), a round ~4 min
+  every: 4                 # rounds: a validation is 720 episodes of up to 200 steps (~1 h of one core while the
+                           # student seldom stops), a round ~5 min
 env:
   max_steps: 200
 out: runs/distill/cpu
