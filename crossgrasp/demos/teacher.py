@@ -440,9 +440,7 @@ class GraspTeacher:
         q_grasp = np.clip(q_grasp + self.pressed * cfg.squeeze_step * self.closing, self.lower, self.upper)
         there = np.abs(state.q_target - q_grasp).max() <= cfg.close_tolerance
         if not there and cfg.close_keypoints > 0:
-            with torch.no_grad():
-                kp = self.kin.key_points(torch.as_tensor(np.stack([state.q_target, q_grasp]))).numpy()
-            there = np.abs(kp[0] - kp[1]).max() <= cfg.close_keypoints
+            there = self._key_point_gap(state.q_target, q_grasp) <= cfg.close_keypoints
         if self.stops_sent:  # the env refused the stop: squeeze on
             q_next = np.clip(state.q_target + cfg.squeeze_step * self.closing, self.lower, self.upper)
             self.stops_sent += 1
@@ -482,10 +480,14 @@ class GraspTeacher:
         key point bound, with `close_keypoints`: through an adapter what the key points leave free never converges)."""
         L = self.layout
         if self.cfg.close_keypoints > 0:
-            with torch.no_grad():
-                kp = self.kin.key_points(torch.as_tensor(np.stack([q, goal]))).numpy()
-            return L.max_keypoint / max(np.abs(kp[0] - kp[1]).max(), 1e-9)
+            return L.max_keypoint / max(self._key_point_gap(q, goal), 1e-9)
         return L.max_joint / max(np.abs(goal - q).max(), 1e-9)
+
+    def _key_point_gap(self, q0: np.ndarray, q1: np.ndarray) -> float:
+        """The largest coordinate difference between the key points of joints q0 and q1 (m)."""
+        with torch.no_grad():
+            kp = self.kin.key_points(torch.as_tensor(np.stack([q0, q1]))).numpy()
+        return float(np.abs(kp[0] - kp[1]).max())
 
     def _stop_move(self, state, G, q_grasp, move: str) -> TeacherAction:
         """The stop toward (hand pose G, joints q_grasp) varied by one of `STOP_MOVES` (`TeacherConfig.stop_moves`)."""

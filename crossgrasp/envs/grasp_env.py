@@ -263,19 +263,17 @@ class GraspEnv(EnvBase):
             )
         high = self.action_spec.space.high.double().numpy()
         action = np.clip(action, -high, high)
-        memo, self._memo = self._memo, None
-        if memo is not None:
-            key, state, outcome = memo
-            if key == self._lookahead_key(action) and action[-1] >= 1.0:
-                # the look-ahead simulated this very stop from this very state: its world and outcome are the step's
-                # (a certain stop: the env's draw, taken as the step takes it, cannot refuse it)
-                self.world.restore_state(state)
-                self.world.discard_state(state)
-                self._step_count += 1
-                if outcome["stopped"]:
-                    self.rng.random()
-                return self._pack(**outcome)
-            self.world.discard_state(state)
+        if self._memo is not None and self._memo[0] == self._lookahead_key(action) and action[-1] >= 1.0:
+            # the look-ahead simulated this very stop from this very state: its world and outcome are the step's
+            # (a certain stop: the env's draw, taken as the step takes it, cannot refuse it)
+            _, state, outcome = self._memo
+            self.world.restore_state(state)
+            self._forget_lookahead()
+            self._step_count += 1
+            if outcome["stopped"]:
+                self.rng.random()
+            return self._pack(**outcome)
+        self._forget_lookahead()
         outcome = self._advance(action, self.rng.random)
         self._step_count += 1
         return self._pack(**outcome)
@@ -457,7 +455,7 @@ class GraspEnv(EnvBase):
         return (self._resets, self._step_count, np.asarray(action, dtype=np.float32).tobytes())
 
     def _forget_lookahead(self) -> None:
-        memo, self._memo = getattr(self, "_memo", None), None
+        memo, self._memo = self._memo, None
         if memo is not None:
             self.world.discard_state(memo[1])
 

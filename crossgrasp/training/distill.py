@@ -425,6 +425,15 @@ class DistillRun:
         missing = [n for n in val if n not in full]
         if missing:
             raise ValueError(f"validation.objects: {missing[:5]} are not in object set {config.objects!r}")
+
+        def val_env(spec, adapter):  # the hand's validation episodes (None without validation objects)
+            if not val:
+                return None
+            return make_grasp_env(
+                spec, config.observation, full.subset(val), config.validation.seed, adapter=adapter, split="test",
+                max_steps=config.validation.max_steps, sim=config.sim,
+            )  # fmt: skip
+
         self.hands: dict[str, _Hand] = {}
         for name in config.hands:
             spec = load_hand(name)
@@ -447,23 +456,11 @@ class DistillRun:
                 sim=config.sim,
             )  # fmt: skip
             teacher = GraspTeacher(spec, teacher_config(spec.name, config.teacher))
-            val_env = None
-            if val:
-                val_env = make_grasp_env(
-                    spec, config.observation, full.subset(val), config.validation.seed, adapter=adapter,
-                    split="test", max_steps=config.validation.max_steps, sim=config.sim,
-                )  # fmt: skip
-            self.hands[spec.name] = _Hand(spec, store, env, teacher, val_env)
+            self.hands[spec.name] = _Hand(spec, store, env, teacher, val_env(spec, adapter))
         self.held_out: dict[str, _Hand] = {}
         for name in config.held_out:
             spec = load_hand(name)
-            val_env = None
-            if val:
-                val_env = make_grasp_env(
-                    spec, config.observation, full.subset(val), config.validation.seed, adapter=self._adapter(spec),
-                    split="test", max_steps=config.validation.max_steps, sim=config.sim,
-                )  # fmt: skip
-            self.held_out[spec.name] = _Hand(spec, None, None, None, val_env)
+            self.held_out[spec.name] = _Hand(spec, None, None, None, val_env(spec, self._adapter(spec)))
         specs = [h.spec for h in (*self.hands.values(), *self.held_out.values())]
         self.student = Student(specs, config.model)
         for name, h in self.hands.items():  # materialise lazy shapes
