@@ -4,6 +4,9 @@ from __future__ import annotations
 
 # raw state emitted by GraspEnv (world frame unless stated)
 QPOS = "qpos"  # (C,) actuated joint angles
+JOINT_TARGET = "joint_target"  # (C,) the joints' position targets (what the controller drives toward; in contact
+# the measured joints lag them). An adapter taken here (`AdapterTransform(qpos_key=JOINT_TARGET)`) maps key point
+# displacements onto the change the env adds to these targets
 BASE_POS = "base_pos"  # (3,) the hand's root link position
 BASE_QUAT = "base_quat"  # (4,) the hand's root link orientation, x y z w
 OBJECT_POS = "object_pos"  # (3,) the object's centre of mass

@@ -239,3 +239,21 @@ def test_env_check_cli(capsys):
     )
     out = capsys.readouterr().out
     assert "steps/s" in out and "episodes=2" in out
+
+
+def test_the_joint_targets_are_observed_and_lead_the_joints_by_the_steps_changes(env):
+    """`joint_target`: where the controller drives the joints; a step adds its joint change to it (clipped to the
+    limits), whatever the measured joints do."""
+    td = env.reset()
+    q_t = td[keys.JOINT_TARGET].clone()
+    assert torch.allclose(q_t, torch.as_tensor(env.world.q_target, dtype=torch.float32))
+    C = env.spec.dof
+    action = torch.zeros(env.action_spec.shape)
+    action[6 : 6 + C] = 0.02
+    action[-1] = -1.0
+    td["action"] = action
+    nxt = env.step(td)["next"]
+    lo, hi = (torch.as_tensor(v, dtype=torch.float32) for v in (env.spec.lower, env.spec.upper))
+    want = torch.minimum(torch.maximum(q_t + 0.02, lo), hi)
+    torch.testing.assert_close(nxt[keys.JOINT_TARGET], want, rtol=0, atol=1e-6)
+    assert not torch.allclose(nxt[keys.QPOS], nxt[keys.JOINT_TARGET], atol=1e-4)  # the joints lag their targets

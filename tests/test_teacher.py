@@ -346,6 +346,10 @@ def test_stop_moves_are_checked_by_name():
 
     with pytest.raises(ConfigError, match="not among the moves"):
         teacher_config("shadow", ["stop_moves=[presss]"])
+    with pytest.raises(ConfigError, match="needs close_keypoints"):
+        teacher_config("shadow", ["servo=keypoints"])
+    with pytest.raises(ConfigError, match="servo"):
+        teacher_config("shadow", ["servo=joint"])
 
 
 def test_a_grasp_that_slipped_in_its_lift_test_is_chosen_last_with_rise_weight():
@@ -378,3 +382,63 @@ def test_a_hand_gets_its_own_teacher_settings_then_the_overrides():
         assert GraspTeacher(load_hand("mano")).cfg == mano  # the teacher's default is the hand's own
     finally:
         del HAND_SETTINGS["mano"]
+
+
+def test_a_key_point_servo_teacher_labels_its_request_and_takes_the_adapters_step():
+    """`servo: keypoints`: the label is the request (the key points' way to the goal's, within the key point bound)
+    and the env action's joint change is what the given adapter makes of it at the joint targets."""
+    from crossgrasp.hands import HandKinematics
+    from crossgrasp.hands.jacobian import JacobianAdapter
+
+    spec, env = _env(*CASES[0])
+    adapter = JacobianAdapter(HandKinematics(spec, num_surface_points=100, dtype=torch.float32))
+    teacher = GraspTeacher(spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter)
+    try:
+        env.set_seed(0)
+        env.reset()
+        teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env))
+        state = TeacherState.from_env(env)
+        a = teacher.act(state)
+    finally:
+        env.close()
+    K = spec.num_fingers
+    _, _, dq, _ = ActionLayout.split_env(a.env_action, spec.dof)
+    request, *_ = ActionLayout.split_policy(a.policy_action, K)
+    assert 0 < np.abs(request).max() <= ACTION_LAYOUT.max_keypoint + 1e-12
+    q = torch.as_tensor(state.q_target, dtype=torch.float32)[None]
+    with torch.no_grad():
+        want = adapter(q, adapter.kin.key_points(q), torch.as_tensor(request, dtype=torch.float32)[None])[0]
+    want = want.clamp(-ACTION_LAYOUT.max_joint, ACTION_LAYOUT.max_joint).double().numpy()
+    assert np.allclose(dq, want, atol=1e-5)
+    # the request heads for the open hand of the grasp: key points closer after the step
+    q_open = teacher.grasps[3][teacher.index]
+    assert teacher._key_point_gap(state.q_target + dq, q_open) < teacher._key_point_gap(state.q_target, q_open)
+
+
+def test_through_an_adapter_at_the_joint_targets_the_servo_teacher_lifts():
+    """The teacher acting in the policy's action space (its requests turned into joint changes by the env's
+    `AdapterTransform`, which stands at the joint targets): the path a student that copies it takes."""
+    from torchrl.envs import TransformedEnv
+
+    from crossgrasp.transforms import grasp_transforms
+
+    spec, base = _env(*CASES[0])
+    chain = grasp_transforms(spec, num_surface_points=500, adapter_joints="target", drop_intermediates=True)
+    env = TransformedEnv(base, chain)
+    adapter = chain[-2].adapter  # the AdapterTransform's (the DropKeys come last)
+    teacher = GraspTeacher(spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter)
+    try:
+        env.set_seed(1)
+        td = env.reset()
+        teacher.reset(GraspStore(GRASPS, spec.name).load(base.object_name), TeacherState.from_env(base),
+                      base.object_query, base.lookahead_stop)  # fmt: skip
+        for _ in range(200):
+            a = teacher.act(TeacherState.from_env(base))
+            td.set("action", torch.as_tensor(a.policy_action, dtype=torch.float32))
+            td = env.step(td)
+            if bool(td["next", "done"]):
+                break
+            td = td["next"]
+    finally:
+        env.close()
+    assert bool(td["next", "stopped"]) and bool(td["next", "success"])

@@ -22,6 +22,7 @@ from crossgrasp.envs.toy import ToyGraspEnv
 from crossgrasp.geometry.ibs import IBSConfig, ibs_feature_dim
 from crossgrasp.hands import HandKinematics, load_hand
 from crossgrasp.sim.camera import CameraConfig
+from crossgrasp.transforms.chain import ADAPTER_JOINTS
 from crossgrasp.transforms import (
     AdapterTransform,
     ContactMapTransform,
@@ -199,6 +200,24 @@ def test_adapter_moves_key_points_toward_the_request():
     nxt = env.step(td)["next"]
     moved = nxt[keys.KEY_POINTS][2] - before
     assert moved[2] > 0.0015 and moved[2] > 3 * moved[:2].abs().max()
+
+
+def test_the_chains_adapter_stands_at_the_measured_joints_or_at_the_targets():
+    """`adapter_joints`: the AdapterTransform linearises where the chain says; the two give different joint changes
+    where the joints lag their targets; anything else is refused with the valid names."""
+    chains = {j: grasp_transforms(HAND, ibs=SMALL_IBS, num_surface_points=NS, adapter_joints=j) for j in ADAPTER_JOINTS}
+    adapters = {j: next(t for t in c if isinstance(t, AdapterTransform)) for j, c in chains.items()}
+    assert adapters["measured"].qpos_key == keys.QPOS and adapters["target"].qpos_key == keys.JOINT_TARGET
+    spec = load_hand(HAND)
+    K = spec.num_fingers
+    q = torch.as_tensor(spec.rest_pose, dtype=torch.float32)
+    action = torch.zeros(6 * K + 7)
+    action[3:6] = torch.tensor([0.0, 0.0, 0.003])
+    td = TensorDict({"action": action, keys.QPOS: q, keys.JOINT_TARGET: q + 0.4}, [])
+    dq = {j: a.inv(td.clone())["action"][6:-1] for j, a in adapters.items()}
+    assert not torch.allclose(dq["measured"], dq["target"], atol=1e-4)
+    with pytest.raises(ValueError, match="adapter_joints must be one of"):
+        grasp_transforms(HAND, adapter_joints="commanded")
 
 
 def test_adapter_with_a_distinct_env_key_moves_the_env_spec_to_the_state_spec():

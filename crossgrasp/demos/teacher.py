@@ -58,6 +58,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 
@@ -150,6 +151,9 @@ class GraspTeacher:
         config: the teacher's settings (default: `teacher_config(spec.name)`, the hand's own).
         layout: the action bounds (the env's and the policy's).
         kin: the hand's kinematics (default: built here, 256 surface points).
+        adapter: with `servo: keypoints`, the module that turns the teacher's key point requests into joint changes
+            (the interface of `crossgrasp.transforms.AdapterTransform`'s; give it the student's, so that the teacher's
+            steps and the student's take the same path); the damped-least-squares `JacobianAdapter` when None.
     """
 
     def __init__(
@@ -159,6 +163,7 @@ class GraspTeacher:
         *,
         layout: ActionLayout = ACTION_LAYOUT,
         kin: HandKinematics | None = None,
+        adapter=None,
     ) -> None:
         self.spec, self.cfg, self.layout = spec, config or teacher_config(spec.name), layout
         self.kin = kin or HandKinematics(spec, num_surface_points=256, dtype=torch.float64)
@@ -169,6 +174,7 @@ class GraspTeacher:
         self.root_in_hand = self.kin.root_in_hand.double().numpy()
         self.hand_in_root = np.linalg.inv(self.root_in_hand)
         self.grasps, self.query, self.probe = None, None, None
+        self.adapter = adapter  # the module `servo: keypoints` turns its requests into joint changes with
         self.index = -1
         self._reset_memory()
 
@@ -591,6 +597,11 @@ class GraspTeacher:
         root = hand_target @ self.root_in_hand
         dp = np.clip(root[:3, 3] - state.root_target[:3, 3], -m * L.max_translation, m * L.max_translation)
         dr = np.clip(_log(root[:3, :3] @ state.root_target[:3, :3].T), -m * L.max_rotation, m * L.max_rotation)
+        if self.cfg.servo == "keypoints":  # the request is the label; the adapter's joint change the env action
+            dq, request = self._key_point_servo(state.q_target, np.asarray(q_next))
+            env_action = ActionLayout.join_env(dp, dr, dq, [stop])
+            label = request if self.cfg.label_joints == "target" else self._key_point_step(state.q, dq)
+            return TeacherAction(env_action, ActionLayout.join_policy(label, dp, dr, [stop]), phase, self.index)
         dq = np.clip(np.asarray(q_next) - state.q_target, -m * L.max_joint, m * L.max_joint)
         dq = np.clip(state.q_target + dq, self.lower, self.upper) - state.q_target
         disp = self._key_point_step(state.q_target, dq)
@@ -600,14 +611,41 @@ class GraspTeacher:
                 break
             dq = dq * (0.999 * m * L.max_keypoint / big)
             disp = self._key_point_step(state.q_target, dq)
-        # the label: the same joint change as key point displacements at the measured joints, where the policy's
-        # observation and the adapter that turns its action back into joint changes stand (in contact the fingers
-        # lag their targets by up to ~1 rad, and the displacement of a change depends on where it is taken)
-        label = self._key_point_step(state.q, dq)
-        label *= min(1.0, m * L.max_keypoint / max(np.abs(label).max(), 1e-12))
+        # the label: the same joint change as key point displacements where the student's adapter stands (the measured
+        # joints, or the targets; in contact the fingers lag their targets by up to ~1 rad, and the displacement of a
+        # change depends on where it is taken)
+        if self.cfg.label_joints == "target":  # the adapter stands at the targets: the displacement itself
+            label = disp
+        else:
+            label = self._key_point_step(state.q, dq)
+            label *= min(1.0, m * L.max_keypoint / max(np.abs(label).max(), 1e-12))
         env_action = ActionLayout.join_env(dp, dr, dq, [stop])
         policy_action = ActionLayout.join_policy(label, dp, dr, [stop])
         return TeacherAction(env_action, policy_action, phase, self.index)
+
+    def _key_point_servo(self, q: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dq, request): the key points' way from joints q to `goal`'s, scaled into the key point bound (the
+        request), and the joint change `adapter` turns it into at q (bounded as the env's `AdapterTransform` bounds
+        it, inside the limits)."""
+        L, m = self.layout, self.cfg.margin
+        goal = np.clip(goal, self.lower, self.upper)
+        K = self.spec.num_fingers
+        with torch.no_grad():
+            kp = self.kin.key_points(torch.as_tensor(np.stack([q, goal])))
+        way = (kp[1, 1:] - kp[0, 1:]).numpy().reshape(K, 2, 3)
+        way = way * min(1.0, m * L.max_keypoint / max(float(np.abs(way).max()), 1e-12))
+        if self.adapter is None:
+            from crossgrasp.hands.jacobian import JacobianAdapter
+
+            self.adapter = JacobianAdapter(self.kin)
+        tensors = itertools.chain(self.adapter.parameters(), self.adapter.buffers())
+        dtype = next((t.dtype for t in tensors if t.is_floating_point()), torch.float64)
+        with torch.inference_mode():
+            f = lambda a: torch.as_tensor(a, dtype=dtype)[None]  # noqa: E731
+            dq = self.adapter(f(q), f(kp[0].numpy()), f(way))[0].double().numpy()
+        dq = np.clip(dq, -L.max_joint, L.max_joint)
+        dq = np.clip(q + dq, self.lower, self.upper) - q
+        return dq, way
 
     def _key_point_step(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(K, 2, 3) per-finger (middle, tip) key point displacements FK(q + dq) - FK(q) in the hand frame."""

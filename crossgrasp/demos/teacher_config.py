@@ -96,6 +96,13 @@ class TeacherConfig:
             ``robustness`` meta, `crossgrasp synth --robustness`) counts `robust_weight` x f more steps (0: off).
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
         margin: the share of each per-step bound the teacher uses.
+        label_joints: where the label's key point displacements are taken: at the "measured" joints (a student whose
+            adapter stands at the measured joints, `keys.QPOS`) or at the joint "target"s (an adapter taken at
+            `keys.JOINT_TARGET`: there the label is the exact image of the joint change the env adds to its targets).
+        servo: how a step heads for its joint goal: in "joints" (each joint's change bounded on its own) or in
+            "keypoints" (the key points' way to the goal's, scaled into the key point bound, turned into the joint
+            change by damped least squares at the targets: the path an adapter takes, so that the joints that key
+            points do not see stay where the adapter leaves them instead of being steered where no label can say).
     """
 
     pregrasp_distance: float = setting(0.06, gt=0)
@@ -138,6 +145,8 @@ class TeacherConfig:
     stall_steps: int = setting(0, ge=0)
     push_retry: str = setting("other", choices=("other", "same"))
     push_deadline: bool = False
+    label_joints: str = setting("measured", choices=("measured", "target"))
+    servo: str = setting("joints", choices=("joints", "keypoints"))
     squeeze_step: float = setting(0.025, ge=0)
     switch_ratio: float = setting(0.7, gt=0, le=1)
     rise_weight: float = setting(0.0, ge=0)
@@ -150,6 +159,11 @@ class TeacherConfig:
         unknown = [m for m in self.stop_moves if m not in STOP_MOVES]
         if unknown:
             raise ValueError(f"stop_moves: {unknown} not among the moves {list(STOP_MOVES)}")
+        if self.servo == "keypoints" and self.close_keypoints <= 0:
+            raise ValueError(
+                "servo: keypoints needs close_keypoints > 0 (e.g. 0.005): stepping in key point space, the joint "
+                "targets never land exactly on the grasp's"
+            )
 
 
 HAND_SETTINGS: dict[str, dict] = {}

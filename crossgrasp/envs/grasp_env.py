@@ -119,6 +119,7 @@ class GraspEnv(EnvBase):
         self.observation_spec = Composite(
             {
                 keys.QPOS: Unbounded(shape=(C,), dtype=f32),
+                keys.JOINT_TARGET: Unbounded(shape=(C,), dtype=f32),
                 keys.BASE_POS: Unbounded(shape=(3,), dtype=f32),
                 keys.BASE_QUAT: Unbounded(shape=(4,), dtype=f32),
                 keys.OBJECT_POS: Unbounded(shape=(3,), dtype=f32),
@@ -341,6 +342,7 @@ class GraspEnv(EnvBase):
         scene_normals = np.concatenate([self._obj_normals_local @ R_obj.T, self._table_normals])
         out = {
             "qpos": hand.joint_positions(),
+            "q_target": np.array(self.world.q_target, dtype=float),
             "base_pos": base_pos,
             "base_quat": base_quat,
             "object_pos": obj_pos,
@@ -377,6 +379,7 @@ class GraspEnv(EnvBase):
         terminated = bool(stopped or lost)
         out = {
             keys.QPOS: torch.as_tensor(obs["qpos"], dtype=f32),
+            keys.JOINT_TARGET: torch.as_tensor(obs["q_target"], dtype=f32),
             keys.BASE_POS: torch.as_tensor(obs["base_pos"], dtype=f32),
             keys.BASE_QUAT: torch.as_tensor(obs["base_quat"], dtype=f32),
             keys.OBJECT_POS: torch.as_tensor(obs["object_pos"], dtype=f32),

@@ -83,6 +83,7 @@ class ToyGraspEnv(EnvBase):
         self.observation_spec = Composite(
             {
                 keys.QPOS: Unbounded(shape=(C,), dtype=f32),
+                keys.JOINT_TARGET: Unbounded(shape=(C,), dtype=f32),
                 keys.BASE_POS: Unbounded(shape=(3,), dtype=f32),
                 keys.BASE_QUAT: Unbounded(shape=(4,), dtype=f32),
                 keys.SCENE_POINTS: Unbounded(shape=(ns, 3), dtype=f32),
@@ -103,6 +104,7 @@ class ToyGraspEnv(EnvBase):
         f32 = torch.float32
         return {
             keys.QPOS: torch.as_tensor(self._q, dtype=f32),
+            keys.JOINT_TARGET: torch.as_tensor(self._q, dtype=f32),  # no lag: the joints are where they are set
             keys.BASE_POS: torch.as_tensor(self._pos, dtype=f32),
             keys.BASE_QUAT: torch.as_tensor(self._quat, dtype=f32),
             keys.SCENE_POINTS: self._scene.clone(),

@@ -46,10 +46,14 @@ class ObservationSettings:
     Attributes:
         ibs: the IBS (`IBSConfig`: the paper's are v=20 and 4096 points; the CPU default samples v=10 and keeps 512).
         num_surface_points: points of the posed hand cloud the IBS is computed against.
+        adapter_joints: where the adapter turns key point displacements into joint changes: at the "measured" joints
+            (`keys.QPOS`, the paper's) or at the joint "target"s (`keys.JOINT_TARGET`; the env adds the joint change
+            to its targets, which in contact lead the measured joints by up to ~1 rad).
     """
 
     ibs: IBSConfig = dataclasses.field(default_factory=_cpu_ibs)
     num_surface_points: int = setting(4000, ge=1)
+    adapter_joints: str = setting("measured", choices=("measured", "target"))
 
     @classmethod
     def from_dict(cls, data: dict) -> ObservationSettings:

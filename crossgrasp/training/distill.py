@@ -393,6 +393,13 @@ def collect_episode(
     return torch.stack(rows), info
 
 
+def _adapter_of(env):
+    """The adapter module of a TransformedEnv's `AdapterTransform`."""
+    from crossgrasp.transforms import AdapterTransform
+
+    return next(t.adapter for t in env.transform if isinstance(t, AdapterTransform))
+
+
 # -- the run ------------------------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class _Hand:
@@ -455,7 +462,11 @@ class DistillRun:
                 spec, config.observation, full.subset(names), config.seed, adapter=adapter, env=config.env,
                 sim=config.sim,
             )  # fmt: skip
-            teacher = GraspTeacher(spec, teacher_config(spec.name, config.teacher))
+            # the labels are taken where the student's adapter stands
+            labels_at = f"label_joints={config.observation.adapter_joints}"
+            teacher = GraspTeacher(  # `servo: keypoints` steps through the student's adapter
+                spec, teacher_config(spec.name, [*config.teacher, labels_at]), adapter=_adapter_of(env)
+            )
             self.hands[spec.name] = _Hand(spec, store, env, teacher, val_env(spec, adapter))
         self.held_out: dict[str, _Hand] = {}
         for name in config.held_out:

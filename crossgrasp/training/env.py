@@ -34,7 +34,7 @@ def make_grasp_env(
     spec = load_hand(hand) if isinstance(hand, str) else hand
     chain = grasp_transforms(
         spec, ibs=observation.ibs, num_surface_points=observation.num_surface_points, drop_intermediates=True,
-        seed=seed, adapter=adapter,
+        seed=seed, adapter=adapter, adapter_joints=observation.adapter_joints,
     )  # fmt: skip
     env = env or EnvConfig()
     if max_steps is not None:

@@ -57,6 +57,9 @@ class DropKeys(Transform):
         return observation_spec
 
 
+ADAPTER_JOINTS = {"measured": keys.QPOS, "target": keys.JOINT_TARGET}  # where the AdapterTransform stands
+
+
 def grasp_transforms(
     hand: str | HandSpec | HandKinematics,
     *,
@@ -67,6 +70,7 @@ def grasp_transforms(
     depth: bool = False,
     depth_points: int = 4096,
     adapter: nn.Module | None = None,
+    adapter_joints: str = "measured",
     drop_intermediates: bool = False,
     seed: int = 0,
 ) -> Compose:
@@ -81,6 +85,7 @@ def grasp_transforms(
         unit_vectors: add the 6 unit-vector channels.
         depth: partial observation: the scene cloud comes from the env's depth camera (`GraspEnv(camera=...)`).
         adapter: the action adapter (`JacobianAdapter` when None).
+        adapter_joints: the joints the adapter stands at: "measured" (`keys.QPOS`) or "target" (`keys.JOINT_TARGET`).
         drop_intermediates: remove the large point clouds and images from the output (keeps replay buffers small).
     """
     if representation not in REPRESENTATIONS:
@@ -99,7 +104,9 @@ def grasp_transforms(
                 K1, mode, num_points=ibs.num_points, unit_vectors=unit_vectors, out_key=keys.IBS, seed=seed
             )
         )
-    parts.append(AdapterTransform(kin, adapter))
+    if adapter_joints not in ADAPTER_JOINTS:
+        raise ValueError(f"adapter_joints must be one of {tuple(ADAPTER_JOINTS)}, got {adapter_joints!r}")
+    parts.append(AdapterTransform(kin, adapter, qpos_key=ADAPTER_JOINTS[adapter_joints]))
     if drop_intermediates:
         parts.append(DropKeys(*INTERMEDIATES))
     return Compose(*parts)

@@ -13,11 +13,13 @@ hands: [shadow, schunk_svh, mano, rutgers]
 held_out: [allegro]       # leave-one-hand-out: validated zero-shot through its adapter, never trained on
 objects: train
 store: data/grasps
-adapters: checkpoints/adapters
+adapters: ""               # the damped-least-squares Jacobian adapter (no file): through it the teacher lifts more
+                           # than through the learned adapters (BENCHMARKS.md "Distillation", adapters)
 seed: 20240
 observation:
   ibs: {v: 10, num_points: 512, radius: 0.18}
   num_surface_points: 4000
+  adapter_joints: target   # the adapter stands at the joint targets, where the env adds its joint change
 model: {}
 rounds:
   rounds: 20
@@ -28,9 +30,9 @@ rounds:
   lr: 3.0e-4
   stop_weight: 1.0
   stop_share: 0.125
-  teacher_in: joints       # the teacher's steps in joint space, past the adapter (through it: 4 / 12 Shadow lifts)
-teacher: [close_keypoints=0.005]   # the teacher's labels at the student's states: closed when the key points are
-                                   # within 5 mm of the grasp's (through an adapter the joints never land exactly)
+  teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
+teacher: [close_keypoints=0.005, servo=keypoints]   # the teacher steps in key point space through the student's
+                       # adapter and labels its own requests; closed when the key points are within 5 mm of the grasp's
 buffer_capacity: 40000     # per hand: 20 rounds x 40 episodes x ~150 states fill ~24k each
 validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]

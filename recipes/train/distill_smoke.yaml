@@ -6,11 +6,13 @@ hands: [shadow, allegro]
 objects: train
 object_limit: 2
 store: data/grasps
-adapters: checkpoints/adapters
+adapters: ""               # the damped-least-squares Jacobian adapter (no file): through it the teacher lifts more
+                           # than through the learned adapters (BENCHMARKS.md "Distillation", adapters)
 seed: 0
 observation:
   ibs: {v: 6, num_points: 64}
   num_surface_points: 1000
+  adapter_joints: target   # the adapter stands at the joint targets, where the env adds its joint change
 model:
   d_model: 32
   point_widths: [16, 32]
@@ -21,8 +23,8 @@ rounds:
   teacher_share: [1.0, 0.0]
   updates: 10
   batch_size: 16
-teacher: [close_keypoints=0.005]   # the teacher's labels at the student's states: closed when the key points are
-                                   # within 5 mm of the grasp's (through an adapter the joints never land exactly)
+teacher: [close_keypoints=0.005, servo=keypoints]   # the teacher steps in key point space through the student's
+                       # adapter and labels its own requests; closed when the key points are within 5 mm of the grasp's
 buffer_capacity: 2000
 validation:
   objects: [blob_001]
