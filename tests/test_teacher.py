@@ -392,7 +392,9 @@ def test_a_key_point_servo_teacher_labels_its_request_and_takes_the_adapters_ste
 
     spec, env = _env(*CASES[0])
     adapter = JacobianAdapter(HandKinematics(spec, num_surface_points=100, dtype=torch.float32))
-    teacher = GraspTeacher(spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter)
+    teacher = GraspTeacher(
+        spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter
+    )
     try:
         env.set_seed(0)
         env.reset()
@@ -426,7 +428,9 @@ def test_through_an_adapter_at_the_joint_targets_the_servo_teacher_lifts():
     chain = grasp_transforms(spec, num_surface_points=500, adapter_joints="target", drop_intermediates=True)
     env = TransformedEnv(base, chain)
     adapter = chain[-2].adapter  # the AdapterTransform's (the DropKeys come last)
-    teacher = GraspTeacher(spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter)
+    teacher = GraspTeacher(
+        spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter
+    )
     try:
         env.set_seed(1)
         td = env.reset()

@@ -22,7 +22,6 @@ from crossgrasp.envs.toy import ToyGraspEnv
 from crossgrasp.geometry.ibs import IBSConfig, ibs_feature_dim
 from crossgrasp.hands import HandKinematics, load_hand
 from crossgrasp.sim.camera import CameraConfig
-from crossgrasp.transforms.chain import ADAPTER_JOINTS
 from crossgrasp.transforms import (
     AdapterTransform,
     ContactMapTransform,
@@ -31,6 +30,7 @@ from crossgrasp.transforms import (
     KeyPointTransform,
     grasp_transforms,
 )
+from crossgrasp.transforms.chain import ADAPTER_JOINTS
 from tests.conftest import SHIPPED
 
 HAND = "allegro"
