@@ -220,6 +220,22 @@ def test_the_chains_adapter_stands_at_the_measured_joints_or_at_the_targets():
         grasp_transforms(HAND, adapter_joints="commanded")
 
 
+def test_key_points_at_the_targets_leave_the_surface_at_the_measured_joints():
+    """`key_point_qpos_key`: s_key and key_points from the targets; the hand cloud (what the IBS sees) from qpos."""
+    spec = load_hand(HAND)
+    kin = HandKinematics(spec, num_surface_points=NS)
+    q = torch.as_tensor(spec.rest_pose, dtype=torch.float32)
+    td = TensorDict({keys.QPOS: q, keys.JOINT_TARGET: q + 0.3, keys.BASE_POS: torch.zeros(3),
+                     keys.BASE_QUAT: torch.tensor([0.0, 0.0, 0.0, 1.0])}, [])  # fmt: skip
+    at_q = KeyPointTransform(kin)(td.clone())
+    at_t = KeyPointTransform(kin, key_point_qpos_key=keys.JOINT_TARGET)(td.clone())
+    torch.testing.assert_close(at_t[keys.KEY_POINTS], kin.key_points(q[None] + 0.3)[0])
+    torch.testing.assert_close(at_t[keys.HAND_POINTS], at_q[keys.HAND_POINTS])
+    assert not torch.allclose(at_t[keys.S_KEY], at_q[keys.S_KEY], atol=1e-3)
+    with pytest.raises(ValueError, match="key_points_at must be one of"):
+        grasp_transforms(HAND, key_points_at="commanded")
+
+
 def test_adapter_with_a_distinct_env_key_moves_the_env_spec_to_the_state_spec():
     t = AdapterTransform(HAND, action_key="ga_action", env_action_key="action")
     env = TransformedEnv(_toy(), t)

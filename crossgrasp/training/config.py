@@ -49,11 +49,14 @@ class ObservationSettings:
         adapter_joints: where the adapter turns key point displacements into joint changes: at the "measured" joints
             (`keys.QPOS`, the paper's) or at the joint "target"s (`keys.JOINT_TARGET`; the env adds the joint change
             to its targets, which in contact lead the measured joints by up to ~1 rad).
+        key_points_at: where the state's key points (`s_key`) are taken: at the "measured" joints (the paper's) or at
+            the joint "target"s (where the policy's requests act; the IBS stays against the measured hand).
     """
 
     ibs: IBSConfig = dataclasses.field(default_factory=_cpu_ibs)
     num_surface_points: int = setting(4000, ge=1)
     adapter_joints: str = setting("measured", choices=("measured", "target"))
+    key_points_at: str = setting("measured", choices=("measured", "target"))
 
     @classmethod
     def from_dict(cls, data: dict) -> ObservationSettings:

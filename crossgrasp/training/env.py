@@ -35,6 +35,7 @@ def make_grasp_env(
     chain = grasp_transforms(
         spec, ibs=observation.ibs, num_surface_points=observation.num_surface_points, drop_intermediates=True,
         seed=seed, adapter=adapter, adapter_joints=observation.adapter_joints,
+        key_points_at=observation.key_points_at,
     )  # fmt: skip
     env = env or EnvConfig()
     if max_steps is not None:

@@ -57,7 +57,7 @@ class DropKeys(Transform):
         return observation_spec
 
 
-ADAPTER_JOINTS = {"measured": keys.QPOS, "target": keys.JOINT_TARGET}  # where the AdapterTransform stands
+ADAPTER_JOINTS = {"measured": keys.QPOS, "target": keys.JOINT_TARGET}  # where the adapter / the key points stand
 
 
 def grasp_transforms(
@@ -71,6 +71,7 @@ def grasp_transforms(
     depth_points: int = 4096,
     adapter: nn.Module | None = None,
     adapter_joints: str = "measured",
+    key_points_at: str = "measured",
     drop_intermediates: bool = False,
     seed: int = 0,
 ) -> Compose:
@@ -86,6 +87,8 @@ def grasp_transforms(
         depth: partial observation: the scene cloud comes from the env's depth camera (`GraspEnv(camera=...)`).
         adapter: the action adapter (`JacobianAdapter` when None).
         adapter_joints: the joints the adapter stands at: "measured" (`keys.QPOS`) or "target" (`keys.JOINT_TARGET`).
+        key_points_at: the joints the key points of the state are taken at (the same two; the IBS is always computed
+            against the hand where it is).
         drop_intermediates: remove the large point clouds and images from the output (keeps replay buffers small).
     """
     if representation not in REPRESENTATIONS:
@@ -94,7 +97,10 @@ def grasp_transforms(
     kin = resolve_kinematics(hand, num_surface_points, torch.float32)
     K1 = kin.spec.num_components
     parts = [DepthSceneTransform(depth_points, seed=seed)] if depth else []
-    parts.append(KeyPointTransform(kin))
+    for name, value in (("adapter_joints", adapter_joints), ("key_points_at", key_points_at)):
+        if value not in ADAPTER_JOINTS:
+            raise ValueError(f"{name} must be one of {tuple(ADAPTER_JOINTS)}, got {value!r}")
+    parts.append(KeyPointTransform(kin, key_point_qpos_key=ADAPTER_JOINTS[key_points_at]))
     if representation == "ibs":
         parts.append(IBSTransform(K1, ibs, unit_vectors=unit_vectors, seed=seed))
     else:
@@ -104,8 +110,6 @@ def grasp_transforms(
                 K1, mode, num_points=ibs.num_points, unit_vectors=unit_vectors, out_key=keys.IBS, seed=seed
             )
         )
-    if adapter_joints not in ADAPTER_JOINTS:
-        raise ValueError(f"adapter_joints must be one of {tuple(ADAPTER_JOINTS)}, got {adapter_joints!r}")
     parts.append(AdapterTransform(kin, adapter, qpos_key=ADAPTER_JOINTS[adapter_joints]))
     if drop_intermediates:
         parts.append(DropKeys(*INTERMEDIATES))

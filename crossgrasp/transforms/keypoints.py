@@ -43,6 +43,9 @@ class KeyPointTransform(Transform):
         surface: also write the posed surface points (needed by `IBSTransform` / `ContactMapTransform`).
         dtype: the kinematics' dtype (float32 is accurate to ~1e-7 m here and twice as fast).
         qpos_key, base_pos_key, base_quat_key: the inputs (quaternion x y z w).
+        key_point_qpos_key: the joints the key points (`s_key`, `key_points`) are taken at when not `qpos_key`'s,
+            e.g. `keys.JOINT_TARGET` (where the hand is driven to, beside an adapter that stands there); the surface
+            points, which the IBS is computed against, stay at `qpos_key`'s (the hand where it is).
     """
 
     def __init__(
@@ -55,11 +58,13 @@ class KeyPointTransform(Transform):
         qpos_key: str = keys.QPOS,
         base_pos_key: str = keys.BASE_POS,
         base_quat_key: str = keys.BASE_QUAT,
+        key_point_qpos_key: str | None = None,
     ) -> None:
         out = [keys.S_KEY, keys.KEY_POINTS, keys.PALM_FRAME]
         if surface:
             out += [keys.HAND_POINTS, keys.HAND_NORMALS, keys.HAND_COMPONENT, keys.HAND_SIDE]
-        super().__init__(in_keys=[qpos_key, base_pos_key, base_quat_key], out_keys=out)
+        extra = [key_point_qpos_key] if key_point_qpos_key not in (None, qpos_key) else []
+        super().__init__(in_keys=[qpos_key, base_pos_key, base_quat_key, *extra], out_keys=out)
         self.kin = resolve_kinematics(hand, num_surface_points, dtype)
         self.surface = surface
 
@@ -68,21 +73,26 @@ class KeyPointTransform(Transform):
         return self.kin.spec
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        qk, pk, rk = self.in_keys
+        qk, pk, rk = self.in_keys[:3]
         hint = "GraspEnv emits it; any env must provide qpos (C,), base_pos (3,) and base_quat (4,: x y z w)"
         q = require(next_tensordict, qk, type(self).__name__, hint)
+        q_kp = q if len(self.in_keys) == 3 else require(next_tensordict, self.in_keys[3], type(self).__name__, hint)
         batch = batch_of(next_tensordict, qk, 1, type(self).__name__, hint)
         dt = self.kin.lower.dtype
         C = self.spec.dof
-        if q.shape[-1] != C:
-            raise ValueError(f"{qk} has {q.shape[-1]} joint angles, but the hand {self.spec.name!r} has {C}")
+        for key, v in ((qk, q), (self.in_keys[-1], q_kp)):
+            if v.shape[-1] != C:
+                raise ValueError(f"{key} has {v.shape[-1]} joint angles, but the hand {self.spec.name!r} has {C}")
         qf = flat(q, batch).to(dt)
         pos = flat(require(next_tensordict, pk, type(self).__name__, hint), batch).to(dt)
         quat = flat(require(next_tensordict, rk, type(self).__name__, hint), batch).to(dt)
         with torch.no_grad():
             T_world = self.kin.hand_to_world(pos, quat)  # (B, 4, 4) the hand frame
             links = self.kin.link_poses(qf)
-            kp = self.kin.key_points(qf, links)
+            if q_kp is q:
+                kp = self.kin.key_points(qf, links)
+            else:
+                kp = self.kin.key_points(flat(q_kp, batch).to(dt))
             s_key = torch.cat([self.kin.rotvec(T_world), kp.flatten(1)], dim=1)
             palm = T_world.clone()
             palm[:, :3, 3] = (T_world[:, :3, :3] @ self.kin.palm_centre) + T_world[:, :3, 3]

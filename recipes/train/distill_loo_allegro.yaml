@@ -20,6 +20,7 @@ observation:
   ibs: {v: 10, num_points: 512, radius: 0.18}
   num_surface_points: 4000
   adapter_joints: target   # the adapter stands at the joint targets, where the env adds its joint change
+  key_points_at: target    # the state's key points where the hand is driven to (the IBS: where it is)
 model: {}
 rounds:
   rounds: 20

@@ -13,6 +13,7 @@ observation:
   ibs: {v: 6, num_points: 64}
   num_surface_points: 1000
   adapter_joints: target   # the adapter stands at the joint targets, where the env adds its joint change
+  key_points_at: target    # the state's key points where the hand is driven to (the IBS: where it is)
 model:
   d_model: 32
   point_widths: [16, 32]
