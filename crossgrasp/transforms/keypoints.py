@@ -89,10 +89,7 @@ class KeyPointTransform(Transform):
         with torch.no_grad():
             T_world = self.kin.hand_to_world(pos, quat)  # (B, 4, 4) the hand frame
             links = self.kin.link_poses(qf)
-            if q_kp is q:
-                kp = self.kin.key_points(qf, links)
-            else:
-                kp = self.kin.key_points(flat(q_kp, batch).to(dt))
+            kp = self.kin.key_points(qf, links) if q_kp is q else self.kin.key_points(flat(q_kp, batch).to(dt))
             s_key = torch.cat([self.kin.rotvec(T_world), kp.flatten(1)], dim=1)
             palm = T_world.clone()
             palm[:, :3, 3] = (T_world[:, :3, :3] @ self.kin.palm_centre) + T_world[:, :3, 3]
