@@ -122,6 +122,27 @@ def test_plot_runs(tmp_path):
         plot_runs([run, run], tmp_path / "c.png", labels=["one"])
 
 
+def test_a_distillation_runs_learning_curve(tmp_path):
+    """A folder with a distillation state.json gets the per-round, per-hand picture; a run with no finished round
+    is refused with what is missing."""
+    from crossgrasp.viz.curves import plot_distill_curve, plot_runs
+
+    run = tmp_path / "distill"
+    run.mkdir()
+    val = {"shadow": {"episodes": 144, "success_rate": 0.25}, "allegro": {"episodes": 144, "success_rate": 0.1,
+                                                                          "held_out": True}}  # fmt: skip
+    history = [
+        {"round": 0, "teacher_share": 1.0, "collect": {"lifted": 0.9}, "loss": {"shadow": 0.2}},
+        {"round": 1, "teacher_share": 0.5, "collect": {"lifted": 0.6}, "loss": {"shadow": 0.1}, "validation": val},
+    ]
+    (run / "state.json").write_text(json.dumps({"round": 2, "history": history}))
+    out = plot_runs([run])
+    assert out == run / "learning_curve.png" and out.read_bytes()[:4] == b"\x89PNG"
+    (run / "state.json").write_text(json.dumps({"round": 0, "history": []}))
+    with pytest.raises(ValueError, match="no finished distillation round"):
+        plot_distill_curve(run, tmp_path / "x.png")
+
+
 # -- shipped files ------------------------------------------------------------------------------------------------
 def test_shipped_paths_from_the_current_directory_then_the_checkout(tmp_path, monkeypatch):
     assert source_checkout() is not None and (source_checkout() / "pyproject.toml").is_file()

@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_learning_curve", "plot_run_comparison", "plot_runs", "plot_success_by_object", "read_scalar"]
+__all__ = [
+    "plot_distill_curve",
+    "plot_learning_curve",
+    "plot_run_comparison",
+    "plot_runs",
+    "plot_success_by_object",
+    "read_scalar",
+]
 
 
 def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -101,6 +108,73 @@ def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None =
     return _save(fig, out)
 
 
+def _distill_history(run: str | Path) -> list[dict] | None:
+    """A distillation run's round records (its state.json's ``history``; None when the folder is not one)."""
+    path = Path(run) / "state.json"
+    if not path.exists():
+        return None
+    state = json.loads(path.read_text())
+    return state.get("history") if isinstance(state, dict) and "round" in state else None
+
+
+def plot_distill_curve(run: str | Path, out: str | Path, *, title: str | None = None) -> Path:
+    """A PNG of a distillation run (`crossgrasp.training.distill`): validation success per hand against the round,
+    with Wilson 95 % intervals, a held-out hand dashed (top); the share of each round's collected episodes that
+    lifted, the teacher's share of the mixture, and the cloning loss per hand (bottom)."""
+    from crossgrasp.eval.episodes import success_interval
+
+    plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
+
+    run = Path(run)
+    history = _distill_history(run)
+    if not history:
+        raise ValueError(f"{run}: no finished distillation round (state.json history) to plot")
+    fig, (ax_val, ax_col) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True)
+    hands = list(dict.fromkeys(h for r in history for h in (r.get("validation") or {})))
+    losses = list(dict.fromkeys(h for r in history for h in r.get("loss", {})))
+    colour = {h: f"C{i}" for i, h in enumerate(dict.fromkeys([*losses, *hands]))}  # one colour per hand, both panels
+    n = None
+    for i, hand in enumerate(hands):
+        pts = [(r["round"], r["validation"][hand]) for r in history if hand in (r.get("validation") or {})]
+        x = np.array([p[0] for p in pts], dtype=float)
+        k = np.array([round(v["success_rate"] * v["episodes"]) for _, v in pts])
+        m = np.array([v["episodes"] for _, v in pts])
+        lo, hi = np.array([success_interval(int(a), int(b)) for a, b in zip(k, m, strict=True)]).T
+        rate = k / m
+        held = pts[-1][1].get("held_out", False)
+        ax_val.errorbar(
+            x + 0.06 * (i - len(hands) / 2), 100 * rate, yerr=100 * np.stack([rate - lo, hi - rate]), capsize=3,
+            marker="o", linestyle="--" if held else "-", label=f"{hand}{' (held out)' if held else ''}",
+            color=colour[hand],
+        )  # fmt: skip
+        n = int(m[-1])
+    ax_val.set_ylabel("validation success (%)")
+    ax_val.set_ylim(0, 100)
+    ax_val.grid(alpha=0.3)
+    if hands:
+        ax_val.legend(fontsize=8, ncol=2)
+    else:
+        ax_val.text(0.5, 0.5, "no validation yet", ha="center", va="center", transform=ax_val.transAxes)
+    ax_val.set_title(title or f"{run.name}: the student on the validation split ({n or '?'} episodes per hand)")
+    rounds = np.array([r["round"] for r in history], dtype=float)
+    lifted = [r["collect"].get("lifted", r["collect"].get("teacher_success", np.nan)) for r in history]
+    ax_col.plot(rounds, 100 * np.array(lifted, dtype=float), "o-", color="tab:green", label="collected episodes lifted")
+    ax_col.plot(rounds, [100 * r["teacher_share"] for r in history], "s:", color="tab:gray", label="teacher share")
+    ax_col.set_ylabel("%")
+    ax_col.set_ylim(0, 100)
+    ax_col.set_xlabel("DAgger round")
+    ax_col.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax_col.legend(fontsize=8, loc="upper left")
+    ax_l = ax_col.twinx()
+    for hand in losses:
+        loss = [r.get("loss", {}).get(hand, np.nan) for r in history]
+        ax_l.plot(rounds, loss, alpha=0.5, linewidth=1, color=colour[hand])
+    ax_l.set_yscale("log")
+    ax_l.set_ylabel("cloning loss per hand", color="tab:gray")
+    return _save(fig, out)
+
+
 def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list[str] | None = None) -> Path:
     """A PNG comparing runs' held-out evaluations (eval.json): success rate (top) and stop rate (bottom) against
     frames, one line per run (a run without evaluations is left out of the plot, named in the legend)."""
@@ -129,7 +203,8 @@ def plot_run_comparison(runs: list[str | Path], out: str | Path, *, labels: list
 
 
 def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: list[str] | None = None) -> Path:
-    """One run: its learning curve (`plot_learning_curve`, at ``RUN/learning_curve.png`` unless `out`); several: their
+    """One run: its learning curve (`plot_learning_curve`, or `plot_distill_curve` for a distillation run, at
+    ``RUN/learning_curve.png`` unless `out`); several: their
     comparison (`plot_run_comparison`, which needs `out`).
 
     Raises:
@@ -143,6 +218,8 @@ def plot_runs(runs: list[str | Path], out: str | Path | None = None, *, labels: 
     bad = [str(r) for r in runs if not r.is_dir()]
     if bad:
         raise FileNotFoundError(f"{', '.join(bad)}: not a training run's folder")
+    if len(runs) == 1 and _distill_history(runs[0]) is not None:
+        return plot_distill_curve(runs[0], out or runs[0] / "learning_curve.png")
     empty = [str(r) for r in runs if not (r / "log" / "scalars").is_dir() and not (r / "eval.json").exists()]
     if len(empty) == len(runs):  # in a comparison, a run that has not logged yet is named in the picture
         raise ValueError(
