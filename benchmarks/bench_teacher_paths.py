@@ -1,0 +1,97 @@
+"""The teacher alone through each adapter path: what a student that copies its labels can reach at best.
+
+    python benchmarks/bench_teacher_paths.py                               # -> results/distill/teacher_paths.json
+    python benchmarks/bench_teacher_paths.py --hands shadow allegro --episodes 24 --paths jacobian_target
+
+A DAgger student acts through its hand's adapter; its labels are the teacher's policy-side actions. The teacher that
+acts on those labels through the same adapter (teacher share 1, `collect_episode(teacher_in="adapter")`) is the
+ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/train/distill.yaml, with these changed):
+
+- ``joints``: the teacher in joint space past the adapter (its own rate; no student can follow it exactly);
+- ``learned_measured``: the labels' displacements at the measured joints, the learned adapter at the measured joints
+  (the first distillation run's setting);
+- ``learned_target``: the teacher steps in key point space (`servo: keypoints`) through the learned adapter, which
+  stands at the joint targets, and labels its own requests;
+- ``jacobian_target``: the same through the damped-least-squares Jacobian adapter (the recipe's).
+
+Every path plays the same seeded episodes (training objects with grasps, the env's own starts, seeds from
+`--first-seed`); rates carry Wilson 95 % intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from common import machine_info, rate
+
+from crossgrasp.io import atomic_write_json
+
+OUT = Path(__file__).resolve().parent / "results" / "distill" / "teacher_paths.json"
+HANDS = ["shadow", "schunk_svh", "allegro", "mano", "rutgers"]
+PATHS = {
+    "joints": ["adapters=checkpoints/adapters", "observation.adapter_joints=measured",
+               "observation.key_points_at=measured", "teacher=[close_keypoints=0.005]"],
+    "learned_measured": ["adapters=checkpoints/adapters", "observation.adapter_joints=measured",
+                         "observation.key_points_at=measured", "teacher=[close_keypoints=0.005]"],
+    "learned_target": ["adapters=checkpoints/adapters"],
+    "jacobian_target": [],
+}  # fmt: skip
+TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
+
+
+def run_path(path: str, hand: str, episodes: int, first_seed: int, out: Path) -> dict:
+    import numpy as np
+    from tqdm import tqdm
+
+    from crossgrasp.training.distill import DistillRun, collect_episode, load_distill_config
+
+    cfg = load_distill_config(
+        "train/distill", [*PATHS[path], f"hands=[{hand}]", "validation.objects=[]", f"out={out / path / hand}"]
+    )
+    run = DistillRun(cfg)
+    h = run.hands[hand]
+    rng = np.random.default_rng(0)
+    rows, t0 = [], time.perf_counter()
+    for i in tqdm(range(episodes), desc=f"{path} {hand}", leave=False):
+        _, info = collect_episode(
+            h.env, h.teacher, run.student, h.store, seed=first_seed + i, teacher_share=1.0, rng=rng,
+            teacher_in=TEACHER_IN.get(path, "adapter"),
+        )  # fmt: skip
+        rows.append({k: info[k] for k in ("object", "seed", "success", "ended", "steps")})
+    h.env.close()
+    k = sum(r["success"] for r in rows)
+    return {**rate(k, len(rows)), "seconds": time.perf_counter() - t0, "episodes": rows}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hands", nargs="+", default=HANDS)
+    ap.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))
+    ap.add_argument("--episodes", type=int, default=24)
+    ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args()
+    import tempfile
+
+    results = json.loads(args.out.read_text())["results"] if args.out.exists() else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for path in args.paths:
+            for hand in args.hands:
+                r = run_path(path, hand, args.episodes, args.first_seed, Path(tmp))
+                results.setdefault(path, {})[hand] = r
+                lo, hi = r["wilson95"]
+                print(f"{path:17s} {hand:11s} {r['k']:3d} / {r['n']:3d} = {100 * r['rate']:5.1f} % "
+                      f"({100 * lo:.1f}-{100 * hi:.1f}) {r['seconds']:.0f} s", flush=True)  # fmt: skip
+                atomic_write_json(
+                    args.out,
+                    {"machine": machine_info(), "first_seed": args.first_seed, "episodes": args.episodes,
+                     "results": results},
+                )  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
