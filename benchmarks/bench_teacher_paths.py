@@ -14,6 +14,9 @@ ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/tr
   stands at the joint targets, and labels its own requests;
 - ``jacobian_target``: the same through the damped-least-squares Jacobian adapter (the recipe's).
 
+With `--student RUN`, the student of a distillation run's checkpoint (RUN/checkpoint.pt) plays the same episodes
+alone (path ``student``, the run's own settings): the teacher against the student on the same episodes.
+
 Every path plays the same seeded episodes (training objects with grasps, the env's own starts, seeds from
 `--first-seed`); rates carry Wilson 95 % intervals.
 """
@@ -42,22 +45,28 @@ PATHS = {
 TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
 
 
-def run_path(path: str, hand: str, episodes: int, first_seed: int, out: Path) -> dict:
+def run_path(path: str, hand: str, episodes: int, first_seed: int, out: Path, student: Path | None = None) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from crossgrasp.training.distill import DistillRun, collect_episode, load_distill_config
+    from crossgrasp.config import load_config
+    from crossgrasp.io import load_payload
+    from crossgrasp.training.distill import DistillConfig, DistillRun, collect_episode, load_distill_config
 
-    cfg = load_distill_config(
-        "train/distill", [*PATHS[path], f"hands=[{hand}]", "validation.objects=[]", f"out={out / path / hand}"]
-    )
-    run = DistillRun(cfg)
+    here = [f"hands=[{hand}]", "held_out=[]", "validation.objects=[]", f"out={out / path / hand}"]
+    if student is not None:  # the run's own settings and its student's weights
+        payload = load_payload(student / "checkpoint.pt", "crossgrasp-distill-1", "a distillation checkpoint",
+                               weights_only=False)  # fmt: skip
+        run = DistillRun(load_config(DistillConfig, data=payload["recipe"], overrides=here))
+        run.student.load_state_dict(payload["student"])
+    else:
+        run = DistillRun(load_distill_config("train/distill", [*PATHS[path], *here]))
     h = run.hands[hand]
     rng = np.random.default_rng(0)
     rows, t0 = [], time.perf_counter()
     for i in tqdm(range(episodes), desc=f"{path} {hand}", leave=False):
         _, info = collect_episode(
-            h.env, h.teacher, run.student, h.store, seed=first_seed + i, teacher_share=1.0, rng=rng,
+            h.env, h.teacher, run.student, h.store, seed=first_seed + i, teacher_share=0.0 if student else 1.0, rng=rng,
             teacher_in=TEACHER_IN.get(path, "adapter"),
         )  # fmt: skip
         rows.append({k: info[k] for k in ("object", "seed", "success", "ended", "steps")})
@@ -69,18 +78,24 @@ def run_path(path: str, hand: str, episodes: int, first_seed: int, out: Path) ->
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hands", nargs="+", default=HANDS)
-    ap.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))
+    ap.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))  # --student: path "student"
     ap.add_argument("--episodes", type=int, default=24)
     ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--student", type=Path, default=None, help="a distillation run folder: its student plays instead")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
+    if args.student is not None:
+        args.paths = ["student"]
     import tempfile
 
     results = json.loads(args.out.read_text())["results"] if args.out.exists() else {}
     with tempfile.TemporaryDirectory() as tmp:
         for path in args.paths:
             for hand in args.hands:
-                r = run_path(path, hand, args.episodes, args.first_seed, Path(tmp))
+                r = run_path(path, hand, args.episodes, args.first_seed, Path(tmp), args.student)
+                if args.student is not None:
+                    state = json.loads((args.student / "state.json").read_text())
+                    r["run"] = {"folder": str(args.student), "round": state["round"], "updates": state["updates"]}
                 results.setdefault(path, {})[hand] = r
                 lo, hi = r["wilson95"]
                 print(f"{path:17s} {hand:11s} {r['k']:3d} / {r['n']:3d} = {100 * r['rate']:5.1f} % "

@@ -79,8 +79,9 @@ class RoundSettings:
         lr: the student's Adam learning rate.
         stop_weight: the cloning loss's stop term (`BCLoss`).
         stop_share: the share of each hand's part of a batch drawn from its stop labels (they are ~1 in 100 states).
-        teacher_in: how the teacher's steps reach the env: "joints" (its joint-space action, past the adapter) or
-            "adapter" (its policy-side action, through the adapter as the student's).
+        teacher_in: how the teacher's steps reach the env: "adapter" (its policy-side action, through the adapter as
+            the student's: with `servo: keypoints` the teacher's own path) or "joints" (its joint-space action, past
+            the adapter: a path a student acting through the adapter cannot follow when the teacher steps in joints).
     """
 
     rounds: int = setting(20, ge=1)
@@ -91,7 +92,7 @@ class RoundSettings:
     lr: float = setting(3e-4, gt=0)
     stop_weight: float = setting(1.0, ge=0)
     stop_share: float = setting(0.125, ge=0, lt=1)
-    teacher_in: str = setting("joints", choices=("joints", "adapter"))
+    teacher_in: str = setting("adapter", choices=("adapter", "joints"))
 
     def __post_init__(self) -> None:
         if not self.teacher_share or any(not 0.0 <= b <= 1.0 for b in self.teacher_share):
@@ -343,14 +344,14 @@ def mixed_loss(losses: dict, batch: dict[str, TensorDictBase]) -> tuple[torch.Te
 
 # -- collection ---------------------------------------------------------------------------------------------------
 def collect_episode(
-    env, teacher, student: Student, store, *, seed: int, teacher_share: float, rng, teacher_in: str = "joints"
+    env, teacher, student: Student, store, *, seed: int, teacher_share: float, rng, teacher_in: str = "adapter"
 ) -> tuple:
     """One episode of the teacher / student mixture in `env` (a TransformedEnv with the hand's adapter).
 
     The student's steps go through the adapter; the teacher's steps too with `teacher_in` "adapter" (its policy-side
-    action), or, with "joints", as its own joint-space action (the AdapterTransform's override), so that the
-    teacher's part of the mixture follows the teacher's path (through an adapter the teacher lifted 4-7 of 12 Shadow
-    episodes against its 91 %; BENCHMARKS.md "Distillation").
+    action), or, with "joints", as its own joint-space action (the AdapterTransform's override). A teacher that steps
+    in key point space through the same adapter (`servo: keypoints`) takes the same path either way; one that steps in
+    joint space lifts far less through an adapter than past it (benchmarks/bench_teacher_paths.py).
 
     Returns:
         (the visited states [T] with the teacher's label under ``"action"``, info: object, hand, success, stopped,
