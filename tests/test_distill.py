@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -179,3 +180,22 @@ def test_a_held_out_hand_is_validated_zero_shot_and_never_trained_on(tmp_path):
 def test_the_shipped_distillation_recipes_load(name):
     cfg = load_distill_config(f"train/{name}")
     assert cfg.kind == "distill" and cfg.hands and not set(cfg.hands) & set(cfg.held_out)
+
+
+def test_validation_in_worker_processes_gives_the_figures_of_the_run_process_and_resumes_by_hand(tmp_path):
+    """`validation.processes: 2` validates the hands in two spawned processes, with the same figures as in the run's
+    own process; hands already validated (a run stopped inside a validation) are kept and not run again."""
+    cfg = _config(tmp_path, "validation.poses=[0, 5]", "validation.max_steps=25")
+    run = DistillRun(cfg)
+    here = run.validate()
+    seen = []
+    par = DistillRun(dataclasses.replace(cfg, validation=dataclasses.replace(cfg.validation, processes=2)))
+    par.student.load_state_dict(run.student.state_dict())
+    there = par.validate(on_hand=lambda figures: seen.append(sorted(figures)))
+    same = json.dumps(there, sort_keys=True) == json.dumps(here, sort_keys=True)  # (NaN Q1 where nothing lifted)
+    assert same and set(here) == {"shadow", "allegro"} and here["shadow"]["episodes"] == 2, (here, there)
+    assert seen[0] in (["allegro"], ["shadow"]) and seen[-1] == ["allegro", "shadow"]
+    partial = {"shadow": {**here["shadow"], "mean_steps": -1.0}}  # a marker: a hand run again would overwrite it
+    again = run.validate(partial)
+    assert again["shadow"]["mean_steps"] == -1.0
+    assert json.dumps(again["allegro"], sort_keys=True) == json.dumps(here["allegro"], sort_keys=True)

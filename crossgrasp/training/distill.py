@@ -32,6 +32,7 @@ import json
 import logging
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +117,8 @@ class ValidationSettings:
         max_steps: the episode cap.
         seed: the episodes' seed (each episode reseeded on its own: any subset gives the records it has in the whole).
         every: validate after every this many rounds (and after the last).
+        processes: validate this many hands at once, each in its own process (1: in the run's process). Each hand's
+            figures are checkpointed as it finishes: a run stopped inside a validation validates only the others.
     """
 
     objects: tuple[str, ...] = ()
@@ -123,6 +126,7 @@ class ValidationSettings:
     max_steps: int = setting(200, ge=1)
     seed: int = 4242
     every: int = setting(1, ge=1)
+    processes: int = setting(1, ge=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -394,6 +398,19 @@ def collect_episode(
     return torch.stack(rows), info
 
 
+def _hand_adapter(config: DistillConfig, spec: HandSpec):
+    """The hand's adapter module from the recipe's `adapters` folder (None: the Jacobian adapter)."""
+    if not config.adapters:
+        return None
+    path = Path(config.adapters) / f"{spec.name}.pt"
+    if not path.exists():
+        log.warning("no adapter %s: %s drives through the Jacobian adapter", path, spec.name)
+        return None
+    from crossgrasp.adaptation.checkpoint import load_adapter
+
+    return load_adapter(path, spec)
+
+
 def _adapter_of(env):
     """The adapter module of a TransformedEnv's `AdapterTransform`."""
     from crossgrasp.transforms import AdapterTransform
@@ -502,15 +519,7 @@ class DistillRun:
         self.state = {"round": 0, "phase": "collect", "episodes": 0, "updates": 0, "history": [], "seconds": 0.0}
 
     def _adapter(self, spec: HandSpec):
-        if not self.config.adapters:
-            return None
-        path = Path(self.config.adapters) / f"{spec.name}.pt"
-        if not path.exists():
-            log.warning("no adapter %s: %s drives through the Jacobian adapter", path, spec.name)
-            return None
-        from crossgrasp.adaptation.checkpoint import load_adapter
-
-        return load_adapter(path, spec)
+        return _hand_adapter(self.config, spec)
 
     # -- checkpoints ------------------------------------------------------------------------------------------------
     def save(self, *, buffers: bool = True) -> None:
@@ -603,20 +612,66 @@ class DistillRun:
                 sums.setdefault(k, []).append(v)
         return {k: float(np.mean(v)) for k, v in sums.items()}
 
-    def validate(self) -> dict:
-        """The deterministic student on the validation episodes, per hand (the held-out hands marked ``held_out``)."""
-        from crossgrasp.eval.episodes import evaluate_policy, test_episodes
+    def validate(self, done: dict | None = None, on_hand: Callable[[dict], None] | None = None) -> dict:
+        """The deterministic student on the validation episodes, per hand (the held-out hands marked ``held_out``).
 
+        Args:
+            done: hands already validated this round (their figures are kept, the hands not run again).
+            on_hand: called with the figures so far after each hand (the run checkpoints them there).
+        """
         v = self.config.validation
-        out = {}
-        for name, h in (*self.hands.items(), *self.held_out.items()):
-            if h.val_env is None:
-                continue
-            episodes = test_episodes(len(v.objects), list(v.poses))
-            result = evaluate_policy(self.student[name], h.val_env, episodes, episode_seed=v.seed)
-            out[name] = {k: val for k, val in result.items() if k != "records"}
-            out[name]["held_out"] = name in self.held_out
+        out = dict(done or {})
+        todo = [n for n, h in (*self.hands.items(), *self.held_out.items()) if h.val_env is not None and n not in out]
+
+        def finished(name: str, result: dict) -> None:
+            out[name] = {**result, "held_out": name in self.held_out}
+            if on_hand is not None:
+                on_hand(out)
+
+        if v.processes > 1 and len(todo) > 1:
+            import concurrent.futures as cf
+            import multiprocessing as mp
+
+            job = (_recipe(self.config), self.student.state_dict())
+            with cf.ProcessPoolExecutor(min(v.processes, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+                futures = {pool.submit(_validate_hand, *job, name): name for name in todo}
+                for fut in cf.as_completed(futures):
+                    finished(futures[fut], fut.result())
+        else:
+            for name in todo:
+                h = self.hands.get(name) or self.held_out[name]
+                finished(name, _validation_figures(self.student[name], h.val_env, v))
         return out
+
+
+def _validation_figures(actor, env, v: ValidationSettings) -> dict:
+    from crossgrasp.eval.episodes import evaluate_policy, test_episodes
+
+    result = evaluate_policy(actor, env, test_episodes(len(v.objects), list(v.poses)), episode_seed=v.seed)
+    return {k: val for k, val in result.items() if k != "records"}
+
+
+def _validate_hand(recipe: dict, student_state: dict, hand: str) -> dict:
+    """One hand's validation in a worker process: its validation env and the student built from the recipe."""
+    from crossgrasp.objects import load_object_set
+    from crossgrasp.training.env import make_grasp_env
+
+    config = load_config(DistillConfig, data=recipe)
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    v, spec = config.validation, load_hand(hand)
+    env = make_grasp_env(
+        spec, config.observation, load_object_set(config.objects).subset(list(v.objects)), v.seed,
+        adapter=_hand_adapter(config, spec), split="test", max_steps=v.max_steps, sim=config.sim,
+    )  # fmt: skip
+    student = Student([spec], config.model)
+    with torch.no_grad():
+        student[hand](env.reset())  # materialise lazy shapes
+    student.load_state_dict(student_state)
+    try:
+        return _validation_figures(student[hand], env, v)
+    finally:
+        env.close()
 
 
 def distill(config: DistillConfig, *, resume: bool = False, progress: bool = False) -> dict:
@@ -660,7 +715,12 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
             t0 = time.perf_counter()
         last = st["round"] + 1 == config.rounds.rounds
         if last or (st["round"] + 1) % config.validation.every == 0:
-            entry["validation"] = run.validate()
+
+            def checkpoint(figures: dict, entry=entry) -> None:  # each hand's figures as it finishes
+                entry["validation"] = figures
+                run.save(buffers=False)
+
+            entry["validation"] = run.validate(entry.get("validation"), checkpoint)
         folder = run.out / "policies" / f"round-{st['round']:03d}"
         entry["policy"] = str(run.save_policy(folder, {"round": st["round"], "updates": st["updates"]}))
         st["history"].append(st.pop("current"))
