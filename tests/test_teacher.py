@@ -34,6 +34,19 @@ def _env(hand: str, obj: str):
     return spec, GraspEnv(hand=spec, objects=load_object_set("smoke").subset([obj]), seed=0)
 
 
+def _first_step(teacher: GraspTeacher):
+    """(state, action): the teacher's first step of seed 0 of the first case's env."""
+    _, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        teacher.reset(GraspStore(GRASPS, teacher.spec.name).load(env.object_name), TeacherState.from_env(env))
+        state = TeacherState.from_env(env)
+        return state, teacher.act(state)
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize(("hand", "obj"), CASES)
 def test_the_teacher_lifts_a_smoke_object_from_the_envs_start(hand, obj):
     spec, env = _env(hand, obj)
@@ -64,16 +77,9 @@ def test_the_teacher_still_lifts_after_random_steps():
 
 
 def test_the_policy_side_label_is_the_key_point_motion_of_the_joint_step():
-    spec, env = _env(*CASES[0])
+    spec = load_hand(CASES[0][0])
     teacher = GraspTeacher(spec)
-    try:
-        env.set_seed(0)
-        env.reset()
-        teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env))
-        state = TeacherState.from_env(env)
-        a = teacher.act(state)
-    finally:
-        env.close()
+    state, a = _first_step(teacher)
     dp, dr, dq, stop = ActionLayout.split_env(a.env_action, spec.dof)
     kp, dp2, dr2, stop2 = ActionLayout.split_policy(a.policy_action, spec.num_fingers)
     with torch.no_grad():
@@ -390,19 +396,12 @@ def test_a_key_point_servo_teacher_labels_its_request_and_takes_the_adapters_ste
     from crossgrasp.hands import HandKinematics
     from crossgrasp.hands.jacobian import JacobianAdapter
 
-    spec, env = _env(*CASES[0])
+    spec = load_hand(CASES[0][0])
     adapter = JacobianAdapter(HandKinematics(spec, num_surface_points=100, dtype=torch.float32))
     teacher = GraspTeacher(
         spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter
     )
-    try:
-        env.set_seed(0)
-        env.reset()
-        teacher.reset(GraspStore(GRASPS, spec.name).load(env.object_name), TeacherState.from_env(env))
-        state = TeacherState.from_env(env)
-        a = teacher.act(state)
-    finally:
-        env.close()
+    state, a = _first_step(teacher)
     K = spec.num_fingers
     _, _, dq, _ = ActionLayout.split_env(a.env_action, spec.dof)
     request, *_ = ActionLayout.split_policy(a.policy_action, K)
