@@ -350,6 +350,14 @@ def test_a_frozen_or_jacobian_adapter_is_not_trained_and_ray_refuses_training_it
         _cfg(tmp_path, "collector.backend=ray")
 
 
+def test_demonstrations_recorded_at_the_measured_joints_are_refused_beside_a_target_observation(tmp_path):
+    with pytest.raises(ValueError, match="demos: the recorded demonstrations observe and label at the measured"):
+        _cfg(tmp_path, "observation.key_points_at=target", "demos.episodes=4")
+    assert (
+        _cfg(tmp_path, "observation.adapter_joints=target", "demos.episodes=0").observation.adapter_joints == "target"
+    )
+
+
 def test_periodic_evaluation_and_the_policy_file(tmp_path):
     from PIL import Image
 

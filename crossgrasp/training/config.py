@@ -273,6 +273,12 @@ class TrainConfig:
                 "through shared memory, not Ray actors): set adapter.train: false (a frozen adapter.init) or "
                 "collector.backend: local"
             )
+        at_targets = "target" in (self.observation.adapter_joints, self.observation.key_points_at)
+        if at_targets and self.demos.episodes > 0 and not self.demos.from_replay:
+            raise ValueError(
+                "demos: the recorded demonstrations observe and label at the measured joints, but observation."
+                "adapter_joints / key_points_at say target: set demos.episodes: 0 (or observation.*: measured)"
+            )
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
