@@ -199,3 +199,20 @@ def test_validation_in_worker_processes_gives_the_figures_of_the_run_process_and
     again = run.validate(partial)
     assert again["shadow"]["mean_steps"] == -1.0
     assert json.dumps(again["allegro"], sort_keys=True) == json.dumps(here["allegro"], sort_keys=True)
+
+
+def test_collection_in_worker_processes_fills_the_buffers_in_draw_order(tmp_path):
+    """`rounds.processes: 2`: the round's episodes run in two spawned workers with the run's student; every episode's
+    states land in its hand's buffer, in the order the episodes were drawn."""
+    cfg = _config(tmp_path, "rounds.episodes=3", "rounds.processes=2", "validation.objects=[]")
+    run = DistillRun(cfg)
+    try:
+        records = run.collect()
+        again = run.collect()  # the same workers again
+    finally:
+        run.close()
+    assert len(records) == len(again) == 3 and run._pool is None
+    sizes = run.buffer.sizes()
+    for hand in cfg.hands:
+        assert sizes.get(hand, 0) == sum(r["steps"] for r in records + again if r["hand"] == hand)
+    assert all(r["teacher_steps"] == 1.0 for r in records)  # round 0: the teacher's share is 1

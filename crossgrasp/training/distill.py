@@ -83,6 +83,8 @@ class RoundSettings:
         teacher_in: how the teacher's steps reach the env: "adapter" (its policy-side action, through the adapter as
             the student's: with `servo: keypoints` the teacher's own path) or "joints" (its joint-space action, past
             the adapter: a path a student acting through the adapter cannot follow when the teacher steps in joints).
+        processes: collect in this many worker processes (spawned once per run, each with every training hand's
+            env, teacher and store; the student's weights sent each round); 1: in the run's process.
     """
 
     rounds: int = setting(20, ge=1)
@@ -94,6 +96,7 @@ class RoundSettings:
     stop_weight: float = setting(1.0, ge=0)
     stop_share: float = setting(0.125, ge=0, lt=1)
     teacher_in: str = setting("adapter", choices=("adapter", "joints"))
+    processes: int = setting(1, ge=1)
 
     def __post_init__(self) -> None:
         if not self.teacher_share or any(not 0.0 <= b <= 1.0 for b in self.teacher_share):
@@ -516,6 +519,7 @@ class DistillRun:
             stop_share=config.rounds.stop_share, folder=self.out / "memmap",
         )  # fmt: skip
         self.rng = np.random.default_rng(config.seed)
+        self._pool = None  # the collection workers (`rounds.processes` > 1), started at the first collection
         self.state = {"round": 0, "phase": "collect", "episodes": 0, "updates": 0, "history": [], "seconds": 0.0}
 
     def _adapter(self, spec: HandSpec):
@@ -583,6 +587,8 @@ class DistillRun:
         share = cfg.rounds.share(st["round"])
         names = list(self.hands)
         records = []
+        if cfg.rounds.processes > 1:
+            return self._collect_in_workers(share)
         for _ in tqdm(range(cfg.rounds.episodes), desc=f"round {st['round']} collect", disable=not self.progress):
             h = self.hands[names[int(self.rng.integers(len(names)))]]
             seed = int(self.rng.integers(2**31))
@@ -593,6 +599,48 @@ class DistillRun:
             self.buffer.extend(h.spec.name, rows)
             records.append(info)
         return records
+
+    def _collect_in_workers(self, share: float) -> list[dict]:
+        """`collect` over `rounds.processes` worker processes: the episodes (hand, seed and a seed for the
+        teacher-share draws, all drawn here) dealt out round-robin, the states added to the buffers in draw order."""
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        from tqdm.auto import tqdm
+
+        cfg = self.config.rounds
+        names = list(self.hands)
+        jobs = [
+            (names[int(self.rng.integers(len(names)))], int(self.rng.integers(2**31)), int(self.rng.integers(2**31)))
+            for _ in range(cfg.episodes)
+        ]
+        if self._pool is None:
+            self._pool = cf.ProcessPoolExecutor(
+                cfg.processes, mp_context=mp.get_context("spawn"), initializer=_init_collector,
+                initargs=(_recipe(self.config),),
+            )  # fmt: skip
+        state = self.student.state_dict()
+        parts = [jobs[i :: cfg.processes] for i in range(cfg.processes)]
+        futures = [self._pool.submit(_collect_jobs, state, part, share, cfg.teacher_in) for part in parts if part]
+        done = {}
+        bar = tqdm(total=len(jobs), desc=f"round {self.state['round']} collect", disable=not self.progress)
+        for fut in cf.as_completed(futures):
+            for job, rows, info in fut.result():
+                done[job] = (rows, info)
+                bar.update()
+        bar.close()
+        records = []
+        for job in jobs:
+            rows, info = done[job]
+            self.buffer.extend(info["hand"], rows)
+            records.append(info)
+        return records
+
+    def close(self) -> None:
+        """Shut the collection workers down (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
 
     def clone(self) -> dict:
         """This round's cloning updates; returns the mean loss per hand."""
@@ -644,6 +692,40 @@ class DistillRun:
         return out
 
 
+_WORKER: DistillRun | None = None  # a collection worker process's own run (its hands' envs, teachers, stores)
+
+
+def _init_collector(recipe: dict) -> None:
+    """A collection worker: the run's hands built once, without validation envs and with its own scratch folder."""
+    import os
+
+    global _WORKER
+    config = load_config(DistillConfig, data=recipe)
+    out = Path(config.out) / "workers" / str(os.getpid())
+    config = dataclasses.replace(
+        config, out=str(out), validation=dataclasses.replace(config.validation, objects=()), held_out=()
+    )
+    if config.threads is None:
+        torch.set_num_threads(1)
+    _WORKER = DistillRun(config)
+
+
+def _collect_jobs(student_state: dict, jobs: list, share: float, teacher_in: str) -> list:
+    """A worker's episodes: [(job, states, info)] for its (hand, seed, draw seed) jobs, with the round's student."""
+    run = _WORKER
+    run.student.load_state_dict(student_state)
+    out = []
+    for job in jobs:
+        hand, seed, draws = job
+        h = run.hands[hand]
+        rows, info = collect_episode(
+            h.env, h.teacher, run.student, h.store, seed=seed, teacher_share=share,
+            rng=np.random.default_rng(draws), teacher_in=teacher_in,
+        )  # fmt: skip
+        out.append((job, rows, info))
+    return out
+
+
 def _validation_figures(actor, env, v: ValidationSettings) -> dict:
     from crossgrasp.eval.episodes import evaluate_policy, test_episodes
 
@@ -681,9 +763,16 @@ def distill(config: DistillConfig, *, resume: bool = False, progress: bool = Fal
         FileExistsError: the run folder already holds a run (and `resume` is not set).
         FileNotFoundError: `resume` without a checkpoint in the run folder.
     """
+    run = DistillRun(config, progress=progress)
+    try:
+        return _distill(run, config, resume)
+    finally:
+        run.close()
+
+
+def _distill(run: DistillRun, config: DistillConfig, resume: bool) -> dict:
     from crossgrasp.io import atomic_write_json
 
-    run = DistillRun(config, progress=progress)
     ckpt = run.out / "checkpoint.pt"
     if resume:
         if not ckpt.exists():
