@@ -18,9 +18,12 @@ Example:
 from __future__ import annotations
 
 from crossgrasp.models.config import VARIANTS, ModelConfig
-from crossgrasp.models.critic import CrossHandCritic
+from crossgrasp.models.critic import CrossHandCritic, EmbeddingCritic
 from crossgrasp.models.factory import (
+    IBS_ENCODERS,
     ReachSplitCritic,
+    actor_stages,
+    critic_stages,
     joint_bounds,
     make_actor,
     make_critic,
@@ -34,11 +37,13 @@ from crossgrasp.models.policy import CrossHandPolicy, TokenEmbedder, Transformer
 from crossgrasp.models.variants import ConcatCritic, ConcatPolicy, SingleCritic, SinglePolicy
 
 __all__ = [
+    "IBS_ENCODERS",
     "VARIANTS",
     "ConcatCritic",
     "ConcatPolicy",
     "CrossHandCritic",
     "CrossHandPolicy",
+    "EmbeddingCritic",
     "IBSEncoder",
     "ModelConfig",
     "PointMLP",
@@ -47,6 +52,8 @@ __all__ = [
     "SinglePolicy",
     "TokenEmbedder",
     "TransformerEncoder",
+    "actor_stages",
+    "critic_stages",
     "joint_bounds",
     "make_actor",
     "make_critic",

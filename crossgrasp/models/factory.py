@@ -40,8 +40,11 @@ from crossgrasp.hands import HandSpec, load_hand
 from crossgrasp.models.config import ModelConfig
 
 __all__ = [
+    "IBS_ENCODERS",
     "ReachSplitCritic",
     "action_bounds",
+    "actor_stages",
+    "critic_stages",
     "joint_bounds",
     "make_actor",
     "make_critic",
@@ -50,6 +53,10 @@ __all__ = [
     "policy_bounds",
     "target_entropy",
 ]
+
+
+#: where a critic's IBS embeddings come from: its "own" IBS encoder, or the actor's ("shared")
+IBS_ENCODERS = ("own", "shared")
 
 
 def _spec(hand: str | HandSpec) -> HandSpec:
@@ -122,8 +129,87 @@ class ReachSplitCritic(nn.Module):
         self.net = net
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        q = self.net(*inputs)
+        return self._split(self.net(*inputs))
+
+    def from_embeddings(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The wrapped network's `from_embeddings`, split as `forward`."""
+        return self._split(self.net.from_embeddings(*inputs))
+
+    @staticmethod
+    def _split(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return q.sum(-1, keepdim=True), q[..., 1:2]
+
+
+class _IBSStage(nn.Module):
+    """An `IBSEncoder` as a stage of its own: (s_key, ibs) -> (local, global) embeddings (`ibs_embeddings`)."""
+
+    def __init__(self, encoder: nn.Module, max_fingers: int) -> None:
+        super().__init__()
+        self.encoder, self.max_fingers = encoder, max_fingers
+
+    def forward(self, s_key: torch.Tensor, ibs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        from crossgrasp.models.policy import ibs_embeddings
+
+        return ibs_embeddings(self.encoder, s_key, ibs, self.max_fingers)
+
+
+class _FromEmbeddings(nn.Module):
+    """A network's `from_embeddings` as a module's forward (the stage after its IBS encoder)."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, *inputs: torch.Tensor):
+        return self.net.from_embeddings(*inputs)
+
+
+def critic_stages(critic: ValueOperator) -> tuple[TensorDictModule, TensorDictModule] | None:
+    """A transformer critic from `make_critic` as two TensorDictModules over its own network: the IBS encoder
+    (s_key, ibs -> `keys.IBS_LOCAL`, `keys.IBS_GLOBAL`) and the rest (s_key, the embeddings, action -> the critic's
+    out keys); None for a critic without an IBS encoder of its own (other variants, the shared-encoder critic).
+
+    The stages hold the critic's modules, not copies: parameters swapped into `critic` (``params.to_module(critic)``,
+    as `SACLoss` runs its twin critics) are the stages' too.
+    """
+    from crossgrasp.models.critic import CrossHandCritic
+
+    net = critic.module
+    inner = net.net if isinstance(net, ReachSplitCritic) else net
+    if type(inner) is not CrossHandCritic or inner.embed.ibs is None:
+        return None
+    emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
+    encoder = TensorDictModule(_IBSStage(inner.embed.ibs, inner.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
+    rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb, "action"], list(critic.out_keys))
+    return encoder, rest
+
+
+def actor_stages(actor: ProbabilisticActor) -> tuple[TensorDictModule, ProbabilisticActor]:
+    """A transformer actor from `make_actor` as its IBS encoder (s_key, ibs -> `keys.IBS_LOCAL`, `keys.IBS_GLOBAL`)
+    and an actor over the rest of its network that reads those embeddings: the shared-encoder layout
+    (`crossgrasp.training.loss.SharedEncoderSACLoss`). Both hold `actor`'s modules, not copies.
+    """
+    from crossgrasp.models.policy import CrossHandPolicy
+
+    td_module, dist = actor.module[0], actor.module[1]
+    net = td_module.module
+    if not isinstance(net, CrossHandPolicy):
+        raise ValueError(
+            f"the shared IBS encoder needs the transformer actor (ModelConfig.variant 'transformer'), got {type(net).__name__}"
+        )
+    emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
+    encoder = TensorDictModule(_IBSStage(net.embed.ibs, net.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
+    rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb], ["loc", "scale"])
+    high = dist.distribution_kwargs["high"]
+    head = ProbabilisticActor(
+        rest,
+        in_keys=["loc", "scale"],
+        spec=actor.spec["action"],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -high, "high": high},
+        return_log_prob=True,
+    )
+    return encoder, head
 
 
 def _check_fingers(spec: HandSpec, cfg: ModelConfig) -> None:
@@ -175,11 +261,14 @@ def make_actor(
 
 def make_critic(
     hand: str | HandSpec, config: ModelConfig | None = None, *, device: torch.device | str | None = None,
-    reach_head: bool = False,
+    reach_head: bool = False, ibs_encoder: str = "own",
 ) -> ValueOperator:  # fmt: skip
     """Q(s, a) of one hand as a `ValueOperator` writing `state_action_value` (B, 1); pass it to `SACLoss` with
     `num_qvalue_nets=2` for the twin critics. `reach_head`: the network has two outputs and the operator also writes
     `reach_value` (B, 1), the one-step reaching part of Q (`ReachSplitCritic`; trained by `ImmediateReachSACLoss`).
+    `ibs_encoder` (`IBS_ENCODERS`): "own" (the critic encodes the IBS itself) or "shared" (the transformer variant
+    only: an `EmbeddingCritic` reading `keys.IBS_LOCAL` and `keys.IBS_GLOBAL`, the actor's IBS embeddings, instead of
+    `ibs`; `crossgrasp.training.loss.SharedEncoderSACLoss` writes them).
 
     Example:
         >>> critic = make_critic("allegro", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
@@ -187,8 +276,24 @@ def make_critic(
         ['s_key', 'ibs', 'action']
     """
     cfg, spec = config or ModelConfig(), _spec(hand)
-    in_keys = [*_obs_keys(cfg), "action"]
+    if ibs_encoder not in IBS_ENCODERS:
+        raise ValueError(f"ibs_encoder must be one of {IBS_ENCODERS}, got {ibs_encoder!r}")
+    if ibs_encoder == "shared":
+        from crossgrasp.models.critic import EmbeddingCritic
+
+        if cfg.variant != "transformer":
+            raise ValueError(
+                f"ibs_encoder 'shared' needs ModelConfig.variant 'transformer' (its actor has the IBS encoder to share), "
+                f"got {cfg.variant!r}"
+            )
+        _check_fingers(spec, cfg)
+        in_keys = [keys.S_KEY, keys.IBS_LOCAL, keys.IBS_GLOBAL, "action"]
+        net = EmbeddingCritic(cfg, outputs=2 if reach_head else 1)
+    else:
+        in_keys = [*_obs_keys(cfg), "action"]
+        net = make_critic_network(spec, cfg, outputs=2 if reach_head else 1)
     if not reach_head:
-        return ValueOperator(make_critic_network(spec, cfg).to(device), in_keys=in_keys)
-    net = ReachSplitCritic(make_critic_network(spec, cfg, outputs=2)).to(device)
-    return ValueOperator(net, in_keys=in_keys, out_keys=["state_action_value", keys.REACH_VALUE])
+        return ValueOperator(net.to(device), in_keys=in_keys)
+    return ValueOperator(
+        ReachSplitCritic(net).to(device), in_keys=in_keys, out_keys=["state_action_value", keys.REACH_VALUE]
+    )

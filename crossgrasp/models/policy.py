@@ -45,6 +45,7 @@ __all__ = [
     "TokenEmbedder",
     "TransformerEncoder",
     "flatten_batch",
+    "ibs_embeddings",
     "mlp",
     "pre_tanh_scale",
     "softplus_inverse",
@@ -94,6 +95,16 @@ def flatten_batch(s_key: torch.Tensor, ibs: torch.Tensor) -> tuple[torch.Size, t
     return batch, s_key.reshape(-1, s_key.shape[-1]), ibs.reshape(-1, *ibs.shape[-2:])
 
 
+def ibs_embeddings(
+    encoder: IBSEncoder, s_key: torch.Tensor, ibs: torch.Tensor, max_fingers: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """`encoder` over leading batch dims: s_key (..., 6(K+1)) (for K), ibs (..., n, F) -> local (..., K+1, d) and
+    global (..., d) embeddings."""
+    batch, s_key, ibs = flatten_batch(s_key, ibs)
+    local, glob = encoder(ibs, infer_num_fingers(s_key, max_fingers))
+    return local.reshape(*batch, *local.shape[1:]), glob.reshape(*batch, -1)
+
+
 class _Block(nn.Module):
     """One pre-norm transformer encoder layer, attention written out (vmap-friendly, no fused kernels)."""
 
@@ -140,8 +151,11 @@ class TokenEmbedder(nn.Module):
         finger_extra: extra inputs per finger, concatenated to its 9-D key point input (the critic: its 6 action
             numbers).
         action_dim: if > 0, a trailing action token from an MLP over this many inputs (the critic: dp, dr, stop).
+        ibs_encoder: own an `IBSEncoder` (`ibs`). False: the IBS tokens come from elsewhere (a critic that reads the
+            actor's encoder, `crossgrasp.models.critic.EmbeddingCritic`) and only `tokens` can be called.
 
-    Returns (forward): tokens (B, 2K + 2 [+ 1], d_model) in the layout of the module docstring, and K.
+    Returns (forward): tokens (B, 2K + 2 [+ 1], d_model) in the layout of the module docstring, and K. `tokens` makes
+    the same from the IBS embeddings (`ibs`'s output) instead of the IBS.
 
     Example:
         >>> from crossgrasp.models.config import ModelConfig
@@ -151,19 +165,25 @@ class TokenEmbedder(nn.Module):
         (torch.Size([2, 10, 32]), 4)
     """
 
-    def __init__(self, config: ModelConfig | None = None, *, finger_extra: int = 0, action_dim: int = 0) -> None:
+    def __init__(
+        self, config: ModelConfig | None = None, *, finger_extra: int = 0, action_dim: int = 0, ibs_encoder: bool = True
+    ) -> None:
         super().__init__()
         cfg = self.config = _default_config(config)
         d = cfg.d_model
         self.finger_extra, self.action_dim = finger_extra, action_dim
         self.key_mlp = mlp(9 + finger_extra, (cfg.key_hidden,), d)
-        self.ibs = IBSEncoder(
-            cfg.point_widths,
-            d,
-            global_widths=cfg.global_widths,
-            unit_vectors=cfg.unit_vectors,
-            max_fingers=cfg.max_fingers,
-            length_scale=cfg.length_scale,
+        self.ibs = (
+            IBSEncoder(
+                cfg.point_widths,
+                d,
+                global_widths=cfg.global_widths,
+                unit_vectors=cfg.unit_vectors,
+                max_fingers=cfg.max_fingers,
+                length_scale=cfg.length_scale,
+            )
+            if ibs_encoder
+            else None
         )
         self.action_mlp = mlp(action_dim, (cfg.key_hidden,), d) if action_dim else None
         # one table: rows [token type (4) | component index (max_fingers + 1) | role (3) | none (zero)]
@@ -207,6 +227,23 @@ class TokenEmbedder(nn.Module):
         action: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, int]:
         """(B, 6(K+1)), (B, n, F)[, (B, K, finger_extra)][, (B, action_dim)] -> (B, T, d) tokens and K."""
+        if self.ibs is None:
+            raise RuntimeError(
+                "this TokenEmbedder has no IBS encoder (ibs_encoder=False): call tokens() with embeddings"
+            )
+        local, glob = self.ibs(ibs, infer_num_fingers(s_key, self.config.max_fingers))
+        return self.tokens(s_key, local, glob, finger_extra, action)
+
+    def tokens(
+        self,
+        s_key: torch.Tensor,
+        local: torch.Tensor,
+        glob: torch.Tensor,
+        finger_extra: torch.Tensor | None = None,
+        action: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, int]:
+        """The tokens from the IBS embeddings: s_key (B, 6(K+1)), local (B, K+1, d), glob (B, d) (`IBSEncoder`'s
+        outputs)[, (B, K, finger_extra)][, (B, action_dim)] -> (B, T, d) tokens and K."""
         cfg = self.config
         K = infer_num_fingers(s_key, cfg.max_fingers)
         B = s_key.shape[0]
@@ -218,9 +255,12 @@ class TokenEmbedder(nn.Module):
                 got = None if finger_extra is None else tuple(finger_extra.shape)
                 raise ValueError(f"finger_extra must be (B, K={K}, {self.finger_extra}), got {got}")
             key_in.append(finger_extra)
-        rows = [self.key_mlp(torch.cat(key_in, dim=-1))]
-        local, glob = self.ibs(ibs, K)
-        rows += [local, glob.unsqueeze(1)]
+        if local.shape[-2:] != (K + 1, cfg.d_model) or glob.shape[-1] != cfg.d_model:
+            raise ValueError(
+                f"IBS embeddings must be (B, K+1={K + 1}, {cfg.d_model}) and (B, {cfg.d_model}), got "
+                f"{tuple(local.shape)} and {tuple(glob.shape)}"
+            )
+        rows = [self.key_mlp(torch.cat(key_in, dim=-1)), local, glob.unsqueeze(1)]
         if self.action_mlp is not None:
             if action is None or action.shape[-1] != self.action_dim:
                 got = None if action is None else tuple(action.shape)
@@ -258,7 +298,9 @@ class CrossHandPolicy(nn.Module):
         config: sizes (`ModelConfig`); `config.variant` is not read here.
 
     Inputs: s_key (..., 6(K+1)) and ibs (..., n, F) with F = K + 8 (K + 14 with `config.unit_vectors`), 1 <= K <=
-    `config.max_fingers`. Outputs: loc, scale (..., 6K + 7), in the policy's action order.
+    `config.max_fingers`. Outputs: loc, scale (..., 6K + 7), in the policy's action order. `forward` is
+    `from_embeddings(s_key, *encode(s_key, ibs))`: the IBS encoder's embeddings can be computed once and reused
+    (`crossgrasp.training.loss.SharedEncoderSACLoss` trains that encoder with the critic loss).
 
     Example:
         >>> from crossgrasp.models.config import ModelConfig
@@ -280,8 +322,23 @@ class CrossHandPolicy(nn.Module):
         self.branches = _MaxBranches(d, h, init_raw)
 
     def forward(self, s_key: torch.Tensor, ibs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        batch, s_key, ibs = flatten_batch(s_key, ibs)
-        tokens, K = self.embed(s_key, ibs)
+        return self.from_embeddings(s_key, *self.encode(s_key, ibs))
+
+    def encode(self, s_key: torch.Tensor, ibs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The IBS encoder alone: s_key (..., 6(K+1)), ibs (..., n, F) -> local (..., K+1, d), global (..., d)."""
+        return ibs_embeddings(self.embed.ibs, s_key, ibs, self.config.max_fingers)
+
+    def from_embeddings(
+        self, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Everything after the IBS encoder: s_key (..., 6(K+1)) and `encode`'s embeddings -> loc, scale."""
+        batch = s_key.shape[:-1]
+        s_key, local, glob = (
+            s_key.reshape(-1, s_key.shape[-1]),
+            local.reshape(-1, *local.shape[-2:]),
+            glob.reshape(-1, glob.shape[-1]),
+        )
+        tokens, K = self.embed.tokens(s_key, local, glob)
         tokens = self.encoder(tokens)
         B = s_key.shape[0]
         fingers, groups = tokens[:, :K], tokens[:, K + 1 : 2 * K + 1]  # group k sits at K + k, k = 1..K
