@@ -82,7 +82,9 @@ def make_agent(config: TrainConfig, spec: HandSpec, example):
     from crossgrasp.training.policy import load_weights, model_config, read_policy
 
     actor = make_actor(spec, config.model)
-    critic = make_critic(spec, config.model, reach_head=not config.sac.bootstrap_reach)
+    critic = make_critic(
+        spec, config.model, reach_head=not config.sac.bootstrap_reach, ibs_encoder=config.sac.ibs_encoder
+    )
     with torch.no_grad():
         actor(example)
     path = config.sac.init_policy
@@ -97,13 +99,17 @@ def make_agent(config: TrainConfig, spec: HandSpec, example):
     return actor, critic
 
 
-def make_sac_loss(config: TrainConfig, spec: HandSpec, actor, critic):
+def make_sac_loss(config: TrainConfig, spec: HandSpec, actor, critic, *, reuse_critic_embeddings: bool = True):
     """TorchRL's `SACLoss` (twin critics, automatic entropy) and its `SoftUpdate`; by default the subclass that keeps
-    the reaching reward out of the TD target (`crossgrasp.training.loss`), `sac.bootstrap_reach` for the plain one."""
+    the reaching reward out of the TD target (`crossgrasp.training.loss`), `sac.bootstrap_reach` for the plain one,
+    and with `sac.ibs_encoder: shared` its subclass whose critics read the actor's IBS encoder (`actor` stays the
+    acting actor; the loss scores the actor over its embeddings, `crossgrasp.models.actor_stages`).
+    `reuse_critic_embeddings` False gives `ImmediateReachSACLoss`'s reference path (the update before issue 22: the
+    same losses and gradients, more work; `benchmarks/bench_models.py --sac-paths` times both)."""
     from torchrl.objectives import SACLoss, SoftUpdate
 
-    from crossgrasp.models import target_entropy
-    from crossgrasp.training.loss import ImmediateReachSACLoss
+    from crossgrasp.models import actor_stages, target_entropy
+    from crossgrasp.training.loss import ImmediateReachSACLoss, SharedEncoderSACLoss
 
     sac = config.sac
     kwargs = {
@@ -115,8 +121,16 @@ def make_sac_loss(config: TrainConfig, spec: HandSpec, actor, critic):
     if sac.bootstrap_reach:
         loss = SACLoss(actor, critic, **kwargs)
         loss.make_value_estimator(gamma=sac.gamma)
+    elif sac.ibs_encoder == "shared":
+        encoder, head = actor_stages(actor)
+        loss = SharedEncoderSACLoss(
+            head, critic, encoder_network=encoder, gamma=sac.gamma, step_penalty=config.env.step_penalty, **kwargs
+        )
     else:
-        loss = ImmediateReachSACLoss(actor, critic, gamma=sac.gamma, step_penalty=config.env.step_penalty, **kwargs)
+        loss = ImmediateReachSACLoss(
+            actor, critic, gamma=sac.gamma, step_penalty=config.env.step_penalty,
+            reuse_critic_embeddings=reuse_critic_embeddings, **kwargs,
+        )  # fmt: skip
     return loss, SoftUpdate(loss, tau=sac.tau)
 
 
@@ -132,11 +146,18 @@ def make_bc_loss(config: TrainConfig, spec: HandSpec, actor):
 
 
 def make_optimizers(config: TrainConfig, loss, bc_loss) -> dict[str, torch.optim.Optimizer]:
-    """Adam for the actor and the critics, SGD for the temperature (SAC), and the cloning's own Adam."""
+    """Adam for the actor and the critics, SGD for the temperature (SAC), and the cloning's own Adam. A shared IBS
+    encoder (`sac.ibs_encoder: shared`) is the critics' to train: it moves from the actor's Adam to theirs."""
     sac = config.sac
+    actor = list(loss.actor_network_params.values(True, True))
+    critic = list(loss.qvalue_network_params.values(True, True))
+    if sac.ibs_encoder == "shared":
+        shared = [p for p in loss.encoder_network_params.values(True, True) if p.requires_grad]  # not its buffer
+        ids = {id(p) for p in shared}
+        actor, critic = [p for p in actor if id(p) not in ids], critic + shared
     return {
-        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=sac.lr_actor),
-        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=sac.lr_critic),
+        "actor": torch.optim.Adam(actor, lr=sac.lr_actor),
+        "critic": torch.optim.Adam(critic, lr=sac.lr_critic),
         "alpha": torch.optim.SGD([loss.log_alpha], lr=sac.lr_alpha),
         "bc": torch.optim.Adam(bc_loss.actor.parameters(), lr=sac.lr_actor),
     }

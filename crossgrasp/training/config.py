@@ -17,7 +17,7 @@ from pathlib import Path
 from crossgrasp.config import load_config, recipe_path, setting
 from crossgrasp.envs.grasp_env import EnvConfig
 from crossgrasp.geometry.ibs import IBSConfig
-from crossgrasp.models import ModelConfig
+from crossgrasp.models import IBS_ENCODERS, ModelConfig
 from crossgrasp.sim.world import SimConfig
 
 __all__ = [
@@ -106,6 +106,12 @@ class SACSettings:
     )  # critic-only updates on the demo buffer before the first frame (the actor waits)
     bootstrap_reach: bool = False  # False: the predecessor's code, the reaching reward stays out of the TD target
     # (crossgrasp.training.loss); True: plain SACLoss on the summed reward
+    ibs_encoder: str = setting(
+        "own", choices=IBS_ENCODERS
+    )  # "own": each network (actor, twin critics) has its own IBS PointNets, the paper's layout; "shared" (not the
+    # paper; SAC-AE / DrQ's): the critics read the actor's IBS encoder, which the critic loss trains and SAC's actor
+    # loss reads detached (crossgrasp.training.loss.SharedEncoderSACLoss): ~3 point-encoder passes per update
+    # instead of 8. Needs the transformer variant and bootstrap_reach false; the policy file is unchanged
     init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
 
 
@@ -264,6 +270,12 @@ class TrainConfig:
     log: LogSettings = dataclasses.field(default_factory=LogSettings)
 
     def __post_init__(self) -> None:
+        if self.sac.ibs_encoder == "shared" and (self.sac.bootstrap_reach or self.model.variant != "transformer"):
+            raise ValueError(
+                "sac.ibs_encoder: shared needs model.variant: transformer (the actor whose IBS encoder the critics "
+                f"share) and sac.bootstrap_reach: false (got {self.model.variant!r} and {self.sac.bootstrap_reach}); "
+                f"valid sac.ibs_encoder values: {IBS_ENCODERS}"
+            )
         if self.adapter.trained and self.collector.backend == "ray":
             raise ValueError(
                 "collector.backend: ray cannot train the adapter beside SAC (its weights reach local env processes "

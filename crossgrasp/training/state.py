@@ -114,9 +114,15 @@ class TrainState:
         for section, key, why in (
             ("model", None, "its networks have another shape"),
             ("sac", "bootstrap_reach", "its critic has another number of outputs"),
+            ("sac", "ibs_encoder", "its critics read another IBS encoder"),
             ("adapter", "kind", "it co-trains another adapter"),
         ):
-            a, b = (mine[section], theirs[section]) if key is None else (mine[section][key], theirs[section][key])
+            defaults = {"ibs_encoder": "own"}  # settings newer than some checkpoints: what those were written with
+            a, b = (
+                (mine[section], theirs[section])
+                if key is None
+                else (mine[section][key], theirs[section].get(key, defaults.get(key)))
+            )
             if a != b:
                 name = section if key is None else f"{section}.{key}"
                 raise CheckpointError(
