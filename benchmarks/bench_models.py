@@ -19,9 +19,22 @@ Two OpenMP threads on a loaded 2-core machine spin-wait for the busy core and ca
 
 Configurations: the default `ModelConfig()` and the alternatives measured to choose it (`--configs`).
 
+`--sac-paths` (issue 22) instead times the training loop's SAC update (`crossgrasp.training.loop.sac_update`'s
+steps: `ImmediateReachSACLoss` with the reach head, backward, the two Adams and the temperature's SGD of
+`make_optimizers`, `SoftUpdate`; default `ModelConfig()`, batch 32, n = 512, one thread) along three paths, in one
+process on the same batch, interleaved (each repeat runs every path once, in turn) so that a load that comes and goes
+weighs on all of them alike; the medians and their ratios to "before":
+
+- `before`: today's update until issue 22, `ImmediateReachSACLoss(reuse_critic_embeddings=False)` (SACLoss's own
+  actor loss: each critic encodes s a second time for Q(s, a ~ pi));
+- `reuse`: the default since, the same losses and gradients, each critic's embeddings of s computed once;
+- `shared`: `sac.ibs_encoder: shared` (`SharedEncoderSACLoss`: one IBS encoder, the actor's, for all networks).
+
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_models.py          # a table of every configuration
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_models.py --json   # one JSON object (benchmarks/results/models.json)
     python benchmarks/bench_models.py --configs default d128 --repeats 30 --threads 1
+    python benchmarks/bench_models.py --sac-paths --repeats 40 --json > benchmarks/results/sac_update.json
+    python benchmarks/bench_models.py --sac-paths --repeats 20 --points 16   # what does not depend on the IBS size
 """
 
 from __future__ import annotations
@@ -30,6 +43,8 @@ import argparse
 import dataclasses
 import logging
 import os
+import statistics
+import time
 
 import torch
 from common import machine_info, report, timeit
@@ -157,6 +172,64 @@ def training(cfg: ModelConfig, batch: int, n: int, repeats: int, threads: int, v
         torch.set_num_threads(previous)
 
 
+SAC_PATHS = ("before", "reuse", "shared")
+
+
+def _sac_update(path: str, batch: TensorDict):
+    """One of `SAC_PATHS` as the training loop runs it: a callable doing one update on a copy of `batch`."""
+    from crossgrasp.training.builders import make_optimizers, make_sac_loss
+    from crossgrasp.training.config import SACSettings, TrainConfig
+
+    torch.manual_seed(0)
+    encoder = "shared" if path == "shared" else "own"
+    config = TrainConfig(hand=HAND, sac=SACSettings(ibs_encoder=encoder))
+    spec = load_hand(HAND)
+    actor = make_actor(spec, config.model)
+    critic = make_critic(spec, config.model, reach_head=True, ibs_encoder=encoder)
+    loss, updater = make_sac_loss(config, spec, actor, critic, reuse_critic_embeddings=path != "before")
+    optim = make_optimizers(config, loss, type("BC", (), {"actor": actor})())
+    sac_optims = [optim[k] for k in ("actor", "critic", "alpha")]
+
+    def update() -> None:
+        out = loss(batch.clone())
+        for opt in sac_optims:
+            opt.zero_grad(set_to_none=True)
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        for opt in sac_optims:
+            opt.step()
+        updater.step()
+
+    return update
+
+
+def sac_paths(repeats: int, batch: int = 32, n: int = 512) -> dict:
+    """The update of every `SAC_PATHS` entry, interleaved, one thread: medians (ms), updates/s, ratios to "before"."""
+    td = sac_batch(batch, n, 6 * K + 7)
+    td["next", "terminated"][: batch // 8] = True  # some terminal steps, as SAC batches have (sac.terminal_share)
+    updates = {p: _sac_update(p, td) for p in SAC_PATHS}
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for fn in updates.values():
+            for _ in range(3):
+                fn()
+        times: dict[str, list[float]] = {p: [] for p in SAC_PATHS}
+        for _ in range(repeats):
+            for p, fn in updates.items():
+                t0 = time.perf_counter()
+                fn()
+                times[p].append((time.perf_counter() - t0) * 1e3)
+    finally:
+        torch.set_num_threads(previous)
+    ms = {p: statistics.median(t) for p, t in times.items()}
+    rows = [
+        {"path": p, "update_ms": ms[p], "updates_per_s": 1e3 / ms[p], "speedup": ms["before"] / ms[p],
+         "update_ms_quartiles": statistics.quantiles(times[p], n=4)}
+        for p in SAC_PATHS
+    ]  # fmt: skip
+    return {"batch": batch, "n": n, "repeats": repeats, "rows": rows, "times_ms": times}
+
+
 def bench_config(name: str, repeats: int, threads: list[int]) -> dict:
     cfg = ModelConfig(**CONFIGS[name])
     net = make_policy_network(HAND, cfg)
@@ -180,9 +253,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=20, help="timed repeats of the training rows (x4 for latency)")
     parser.add_argument("--threads", nargs="*", type=int, default=[1, 2], help="threads of the training rows")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--sac-paths", action="store_true", help="only the SAC update along each of SAC_PATHS")
+    parser.add_argument("--points", type=int, default=512, help="IBS points per observation of --sac-paths")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     load_before = os.getloadavg()
+    if args.sac_paths:
+        result = sac_paths(args.repeats, n=args.points)
+        meta = machine_info(
+            hand=HAND, threads=1, loadavg_before=load_before, loadavg_after=os.getloadavg(),
+            omp_wait_policy=os.environ.get("OMP_WAIT_POLICY", "unset"), default_config=dataclasses.asdict(ModelConfig()),
+            update="ImmediateReachSACLoss (reach head, twin critics, deactivate_vmap=True) + backward + make_optimizers' "
+            f"Adam, Adam, SGD + SoftUpdate(tau=0.005), batch 32, n = {args.points}; paths interleaved",
+            **{k: v for k, v in result.items() if k != "rows"},
+        )  # fmt: skip
+        cols = [("path", "path", "{}"), ("update_ms", "SAC update ms (median)", "{:.1f}"),
+                ("updates_per_s", "updates/s", "{:.2f}"), ("speedup", "x before", "{:.2f}")]  # fmt: skip
+        report(meta, "sac_paths", result["rows"], cols, args.json)
+        return 0
     rows = [bench_config(name, args.repeats, args.threads) for name in args.configs]
     meta = machine_info(
         hand=HAND, repeats=args.repeats, training_threads=args.threads, optimizer="Adam(fused=True)",
