@@ -216,3 +216,14 @@ def test_collection_in_worker_processes_fills_the_buffers_in_draw_order(tmp_path
     for hand in cfg.hands:
         assert sizes.get(hand, 0) == sum(r["steps"] for r in records + again if r["hand"] == hand)
     assert all(r["teacher_steps"] == 1.0 for r in records)  # round 0: the teacher's share is 1
+
+
+def test_a_first_round_of_its_own_size(tmp_path):
+    cfg = _config(tmp_path, "rounds.first_episodes=2", "rounds.episodes=1", "validation.objects=[]")
+    assert [cfg.rounds.episodes_in(r) for r in range(3)] == [2, 1, 1]
+    run = DistillRun(cfg)
+    assert len(run.collect()) == 2
+    run.state["round"] = 1
+    assert len(run.collect()) == 1
+    with pytest.raises(Exception, match="first_episodes"):
+        _config(tmp_path, "rounds.first_episodes=0")

@@ -73,6 +73,8 @@ class RoundSettings:
     Attributes:
         rounds: how many rounds the run has.
         episodes: episodes collected per round (over all hands).
+        first_episodes: round 0's episodes when given (a larger first round of the teacher alone gives the student
+            a broad start: a few dozen episodes are memorised, not generalised from).
         teacher_share: per round, the probability that a step executes the teacher's action (else the student's);
             the last value holds for the rounds after the list (DAgger's beta, decaying to 0).
         updates: cloning updates per round.
@@ -89,6 +91,7 @@ class RoundSettings:
 
     rounds: int = setting(20, ge=1)
     episodes: int = setting(40, ge=1)
+    first_episodes: int | None = setting(None, ge=1)
     teacher_share: tuple[float, ...] = (1.0, 0.5, 0.25, 0.0)
     updates: int = setting(2000, ge=0)
     batch_size: int = setting(64, ge=1)
@@ -103,6 +106,10 @@ class RoundSettings:
             raise ValueError(
                 f"rounds.teacher_share: give one or more probabilities in [0, 1], got {self.teacher_share}"
             )
+
+    def episodes_in(self, round_: int) -> int:
+        """How many episodes round `round_` (0-based) collects."""
+        return self.first_episodes if round_ == 0 and self.first_episodes is not None else self.episodes
 
     def share(self, round_: int) -> float:
         """The teacher's share of the steps in round `round_` (0-based)."""
@@ -589,7 +596,8 @@ class DistillRun:
         records = []
         if cfg.rounds.processes > 1:
             return self._collect_in_workers(share)
-        for _ in tqdm(range(cfg.rounds.episodes), desc=f"round {st['round']} collect", disable=not self.progress):
+        n = cfg.rounds.episodes_in(st["round"])
+        for _ in tqdm(range(n), desc=f"round {st['round']} collect", disable=not self.progress):
             h = self.hands[names[int(self.rng.integers(len(names)))]]
             seed = int(self.rng.integers(2**31))
             rows, info = collect_episode(
@@ -612,7 +620,7 @@ class DistillRun:
         names = list(self.hands)
         jobs = [
             (names[int(self.rng.integers(len(names)))], int(self.rng.integers(2**31)), int(self.rng.integers(2**31)))
-            for _ in range(cfg.episodes)
+            for _ in range(cfg.episodes_in(self.state["round"]))
         ]
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(

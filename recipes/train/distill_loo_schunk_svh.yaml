@@ -24,14 +24,16 @@ observation:
 model: {}
 rounds:
   rounds: 20
-  episodes: 40             # per round, over the four training hands
+  first_episodes: 240      # round 0: the teacher alone, a broad start (40 episodes are memorised, not generalised)
+  episodes: 40             # per round after it, over the four training hands
   teacher_share: [1.0, 0.5, 0.25, 0.0]   # DAgger's beta per round; 0 from the fourth round on
-  updates: 2000
+  updates: 4000            # per round (the student underfits: at 1,500 updates its error was ~half the label)
   batch_size: 64
   lr: 3.0e-4
   stop_weight: 1.0
   stop_share: 0.125
   teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
+  processes: 2             # collection workers (the 2-core box: one per core)
 teacher: [close_keypoints=0.005, servo=keypoints]   # the teacher steps in key point space through the student's
                        # adapter and labels its own requests; closed when the key points are within 5 mm of the grasp's
 buffer_capacity: 40000     # per hand: 20 rounds x 40 episodes x ~150 states fill ~24k each
@@ -39,8 +41,9 @@ validation:                # training-distribution objects no grasp store holds 
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
   poses: [0, 8, 16]        # 48 objects x 3 poses = 144 episodes per hand
   max_steps: 200
-  every: 4                 # rounds: a validation is 720 episodes (the held-out hand too) of up to 200 steps (~1 h while
-                           # the student seldom stops), a round ~5 min
+  every: 4                 # rounds: a validation is 720 episodes (the held-out hand too) of up to 200 steps (~1 h of
+                           # one core while the student seldom stops), a round ~5-10 min
+  processes: 2             # hands validated at once, one process each
 env:
   max_steps: 200
 out: runs/distill/loo_schunk_svh
