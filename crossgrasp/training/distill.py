@@ -610,7 +610,7 @@ class DistillRun:
 
     def _collect_in_workers(self, share: float) -> list[dict]:
         """`collect` over `rounds.processes` worker processes: the episodes (hand, seed and a seed for the
-        teacher-share draws, all drawn here) dealt out round-robin, the states added to the buffers in draw order."""
+        teacher-share draws, all drawn here) go to whichever worker is free, the states to the buffers in draw order."""
         import concurrent.futures as cf
         import multiprocessing as mp
 
@@ -628,8 +628,7 @@ class DistillRun:
                 initargs=(_recipe(self.config),),
             )  # fmt: skip
         state = self.student.state_dict()
-        parts = [jobs[i :: cfg.processes] for i in range(cfg.processes)]
-        futures = [self._pool.submit(_collect_jobs, state, part, share, cfg.teacher_in) for part in parts if part]
+        futures = [self._pool.submit(_collect_jobs, state, [job], share, cfg.teacher_in) for job in jobs]
         done = {}
         bar = tqdm(total=len(jobs), desc=f"round {self.state['round']} collect", disable=not self.progress)
         for fut in cf.as_completed(futures):
