@@ -227,3 +227,33 @@ def test_a_first_round_of_its_own_size(tmp_path):
     assert len(run.collect()) == 1
     with pytest.raises(Exception, match="first_episodes"):
         _config(tmp_path, "rounds.first_episodes=0")
+
+
+def test_balanced_cloning_weighs_the_key_points_dp_and_dr_a_third_each():
+    """`balance_parts`: an error only in dp costs a third of the motion term (one coordinate of three: 1/9), against
+    1/(6K+6) of it in the plain mean; a malformed bound vector is refused."""
+    from tensordict import TensorDict
+    from torch import nn
+
+    from crossgrasp.training.bc import BCLoss
+
+    K = 4
+    A = 6 * K + 7
+
+    class Fixed(nn.Module):  # an "actor" that always answers zeros
+        in_keys = ("obs",)
+
+        def forward(self, td):
+            td.set("action", torch.zeros(td.batch_size[0], A))
+            return td
+
+    target = torch.zeros(2, A)
+    target[:, 6 * K] = 1.0  # dp_x off by one bound
+    target[:, -1] = -1.0  # going on, predicted 0: the stop term is the same in both
+    batch = TensorDict({"obs": torch.zeros(2, 1), "action": target}, [2])
+    plain = BCLoss(Fixed(), torch.ones(A))(batch.clone())["loss_bc"]
+    balanced = BCLoss(Fixed(), torch.ones(A), balance_parts=True)(batch.clone())["loss_bc"]
+    torch.testing.assert_close(plain - 1.0, torch.tensor(1.0 / (6 * K + 6)))
+    torch.testing.assert_close(balanced - 1.0, torch.tensor(1.0 / 9))
+    with pytest.raises(ValueError, match="balance_parts needs a 6K \\+ 7"):
+        BCLoss(Fixed(), torch.ones(10), balance_parts=True)

@@ -33,15 +33,23 @@ class BCLoss(LossModule):
         action_scale: (A,) the action bounds (errors are measured in units of them).
         stop_weight: the stop's term beside the mean over the motion coordinates.
         scale_weight: > 0 also fits the spread (maximum likelihood with the location fixed).
+        balance_parts: the motion term is the mean of three means, over the key point displacements, dp and dr,
+            instead of one mean over all 6K + 6 motion coordinates, in which dp and dr (6 of them) weigh 6 / (6K + 6)
+            although reaching depends on them alone.
     """
 
     def __init__(
-        self, actor, action_scale: torch.Tensor, *, stop_weight: float = 1.0, scale_weight: float = 0.0
-    ) -> None:
+        self, actor, action_scale: torch.Tensor, *, stop_weight: float = 1.0, scale_weight: float = 0.0,
+        balance_parts: bool = False,
+    ) -> None:  # fmt: skip
         super().__init__()
         self.actor = actor
         self.register_buffer("action_scale", torch.as_tensor(action_scale))
         self.stop_weight, self.scale_weight = float(stop_weight), float(scale_weight)
+        self.balance_parts = bool(balance_parts)
+        n_kp = len(self.action_scale) - 7
+        if self.balance_parts and (n_kp <= 0 or n_kp % 6):
+            raise ValueError(f"balance_parts needs a 6K + 7 policy action, got {len(self.action_scale)} bounds")
         self.in_keys = [*actor.in_keys, "action"]
         self.out_keys = ["loss_bc"]
 
@@ -55,7 +63,12 @@ class BCLoss(LossModule):
             stop_term = 0.5 * (stop_err[positive].mean() + stop_err[~positive].mean())
         else:
             stop_term = stop_err.mean()
-        loss = err[..., :-1].mean() + self.stop_weight * stop_term
+        if self.balance_parts:
+            n_kp = err.shape[-1] - 7
+            motion = (err[..., :n_kp].mean() + err[..., n_kp : n_kp + 3].mean() + err[..., n_kp + 3 : -1].mean()) / 3
+        else:
+            motion = err[..., :-1].mean()
+        loss = motion + self.stop_weight * stop_term
         if self.scale_weight > 0:
             # the target's pre-tanh value (bounds symmetric: a = high tanh(x)), off the saturated ends
             x = torch.atanh((target / self.action_scale).clamp(-0.999, 0.999))

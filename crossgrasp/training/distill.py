@@ -81,6 +81,8 @@ class RoundSettings:
         batch_size: labelled states per cloning batch (over all hands).
         lr: the student's Adam learning rate.
         stop_weight: the cloning loss's stop term (`BCLoss`).
+        balance_parts: the key point displacements, dp and dr weigh a third each in the cloning loss (`BCLoss`);
+            else dp and dr are 6 of its 6K + 6 motion coordinates (a student cloned so reached poorly).
         stop_share: the share of each hand's part of a batch drawn from its stop labels (they are ~1 in 100 states).
         teacher_in: how the teacher's steps reach the env: "adapter" (its policy-side action, through the adapter as
             the student's: with `servo: keypoints` the teacher's own path) or "joints" (its joint-space action, past
@@ -97,6 +99,7 @@ class RoundSettings:
     batch_size: int = setting(64, ge=1)
     lr: float = setting(3e-4, gt=0)
     stop_weight: float = setting(1.0, ge=0)
+    balance_parts: bool = False
     stop_share: float = setting(0.125, ge=0, lt=1)
     teacher_in: str = setting("adapter", choices=("adapter", "joints"))
     processes: int = setting(1, ge=1)
@@ -514,7 +517,12 @@ class DistillRun:
                 raise CheckpointError(f"init_policy: {config.init_policy} was trained with model {payload['model']}")
             load_weights(self.student[config.hands[0]], payload, f"init_policy: {config.init_policy} does not fit")
         self.losses = {
-            name: BCLoss(self.student[name], action_bounds(h.spec, config.model), stop_weight=config.rounds.stop_weight)
+            name: BCLoss(
+                self.student[name],
+                action_bounds(h.spec, config.model),
+                stop_weight=config.rounds.stop_weight,
+                balance_parts=config.rounds.balance_parts,
+            )
             for name, h in self.hands.items()
         }
         self.optim = torch.optim.Adam(self.student.parameters(), lr=config.rounds.lr)

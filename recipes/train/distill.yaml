@@ -30,6 +30,7 @@ rounds:
   batch_size: 64
   lr: 3.0e-4
   stop_weight: 1.0
+  balance_parts: true      # key points, dp and dr a third each of the cloning loss (else dp, dr: 6 of 36 coordinates)
   stop_share: 0.125
   teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
   processes: 2             # collection workers (the 2-core box: one per core)
