@@ -272,3 +272,22 @@ def test_evaluate_adapter_zero_action_baseline(one_thread):
     r = evaluate_adapter(HandKinematics(load_hand("allegro"), num_surface_points=500), _Zero(), samples=32)
     assert r["median_residual"] == pytest.approx(1.0) and r["self_collision_rate"] == 0.0
     assert 1.0 < r["median_request_mm"] < 10.0 and 0.0 < r["target_free_fraction"] <= 1.0
+
+
+def test_a_distilled_student_drives_every_hand_through_the_adapters_it_was_trained_through(tmp_path):
+    """`adapter_for`: a policy file whose meta says ``method: distill`` names its adapters in its recipe (empty: the
+    Jacobian adapter for every hand); the shipped SAC policy keeps its co-trained Shadow and transfer adapters."""
+    from crossgrasp.eval.runner import adapter_for
+    from crossgrasp.paths import SHIPPED_POLICY
+    from crossgrasp.training.policy import read_policy
+
+    shipped = checkout_root() / SHIPPED_POLICY
+    assert adapter_for("shadow", shipped) == shipped.parent / "adapter.pt"
+    assert adapter_for("allegro", shipped) == checkout_root() / "checkpoints/adapters/allegro.pt"
+    payload = read_policy(shipped)
+    for folder, want in (("", None), ("checkpoints/adapters", checkout_root() / "checkpoints/adapters/allegro.pt")):
+        payload["meta"] = {"method": "distill", "recipe": {"adapters": folder}}
+        path = tmp_path / f"student{len(folder)}.pt"
+        torch.save(payload, path)
+        assert adapter_for("allegro", path) == want
+        assert adapter_for("shadow", path) == (None if want is None else want.parent / "shadow.pt")

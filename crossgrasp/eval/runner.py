@@ -69,10 +69,24 @@ def object_spans(objects: int, chunk: int) -> dict[str, range]:
 
 
 def adapter_for(hand: str, policy: str | Path, root: str | Path | None = None) -> Path | None:
-    """The adapter file a hand drives through: the co-trained one beside the policy for Shadow, else the checkout's
-    transfer adapter `checkpoints/adapters/<hand>.pt`; None (the Jacobian adapter) when that file is missing."""
+    """The adapter file a hand drives through. A distilled student (its meta says ``method: distill``): the adapters
+    its recipe trained it through (``adapters``: the folder's ``<hand>.pt``; empty: the Jacobian adapter, None).
+    Else the co-trained one beside the policy for Shadow, and the checkout's transfer adapter
+    `checkpoints/adapters/<hand>.pt` for the others. None (the Jacobian adapter) when that file is missing."""
+    from crossgrasp.training.policy import read_policy
+
     root = checkout_root() if root is None else Path(root)
-    path = Path(policy).parent / "adapter.pt" if hand == "shadow" else root / "checkpoints" / "adapters" / f"{hand}.pt"
+    meta = read_policy(policy)["meta"]
+    if meta.get("method") == "distill":
+        folder = meta.get("recipe", {}).get("adapters", "")
+        if not folder:
+            return None
+        path = Path(folder) if Path(folder).is_absolute() else root / folder
+        path = path / f"{hand}.pt"
+    elif hand == "shadow":
+        path = Path(policy).parent / "adapter.pt"
+    else:
+        path = root / "checkpoints" / "adapters" / f"{hand}.pt"
     return path if path.exists() else None
 
 
