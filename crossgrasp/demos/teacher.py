@@ -640,9 +640,9 @@ class GraspTeacher:
             self.adapter = JacobianAdapter(self.kin)
         tensors = itertools.chain(self.adapter.parameters(), self.adapter.buffers())
         dtype = next((t.dtype for t in tensors if t.is_floating_point()), torch.float64)
+        q_in, kp_in, way_in = (torch.as_tensor(a, dtype=dtype)[None] for a in (q, kp[0].numpy(), way))
         with torch.inference_mode():
-            f = lambda a: torch.as_tensor(a, dtype=dtype)[None]  # noqa: E731
-            dq = self.adapter(f(q), f(kp[0].numpy()), f(way))[0].double().numpy()
+            dq = self.adapter(q_in, kp_in, way_in)[0].double().numpy()
         dq = np.clip(dq, -L.max_joint, L.max_joint)
         dq = np.clip(q + dq, self.lower, self.upper) - q
         return dq, way
