@@ -351,7 +351,7 @@ def test_a_frozen_or_jacobian_adapter_is_not_trained_and_ray_refuses_training_it
 
 
 def test_demonstrations_recorded_at_the_measured_joints_are_refused_beside_a_target_observation(tmp_path):
-    with pytest.raises(ValueError, match="demos: the recorded demonstrations observe and label at the measured"):
+    with pytest.raises(ValueError, match="demos: the interpolated demonstrations observe and label at the measured"):
         _cfg(tmp_path, "observation.key_points_at=target", "demos.episodes=4")
     assert (
         _cfg(tmp_path, "observation.adapter_joints=target", "demos.episodes=0").observation.adapter_joints == "target"
@@ -535,3 +535,19 @@ def test_the_cpu_and_paper_recipes_log_to_wandb_offline(tmp_path):
     train(run)
     assert list((tmp_path / "wandb").glob("offline-run-*")), sorted(p.name for p in tmp_path.rglob("*"))[:20]
     assert (tmp_path / "log" / "scalars").is_dir()
+
+
+def test_teacher_rollouts_seed_the_demo_buffer_beside_a_target_observation(tmp_path):
+    """`demos.expert: teacher`: closed-loop teacher episodes (its key point requests through the run's Jacobian adapter,
+    labelled as the policy's actions) fill the demo buffer, one transition per step, the policy-side action kept."""
+    cfg = _cfg(
+        tmp_path, "demos.expert=teacher", "demos.episodes=2", "demos.block=1", "observation.adapter_joints=target",
+        "observation.key_points_at=target", "adapter.kind=jacobian", "object_limit=2",
+    )  # fmt: skip
+    run = build_run(cfg)
+    stats = seed_demos(run)
+    assert stats["episodes"] == 2 and stats["expert"] == "teacher" and stats["steps"] == len(run.replay.demo) > 0
+    batch = run.replay.demo.storage[: len(run.replay.demo)]
+    K = run.spec.num_fingers
+    assert batch["action"].shape[-1] == 6 * K + 7 and "env_action" not in batch
+    assert float(batch["action"][:, : 6 * K].abs().max()) <= 0.005 + 1e-6  # key point requests, in their bound

@@ -42,6 +42,8 @@ class RecordConfig:
         demo: the demonstrations' settings.
         seed: seeds the env.
         sim: the env's physics and lift test (the training recipe's `sim`: the demos' stops run its lift test).
+        key_points_at: the joints the observed key points are taken at ("measured" or "target"; the training
+            recipe's `observation.key_points_at`).
     """
 
     grasps_per_object: int = 20
@@ -51,6 +53,7 @@ class RecordConfig:
     demo: DemoConfig = dataclasses.field(default_factory=DemoConfig)
     seed: int = 0
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
+    key_points_at: str = "measured"
 
 
 def make_demo_env(spec: HandSpec, objects, config: RecordConfig):
@@ -62,7 +65,7 @@ def make_demo_env(spec: HandSpec, objects, config: RecordConfig):
 
     chain = grasp_transforms(
         spec, ibs=config.ibs, num_surface_points=config.num_surface_points,
-        drop_intermediates=config.drop_intermediates, seed=config.seed,
+        drop_intermediates=config.drop_intermediates, seed=config.seed, key_points_at=config.key_points_at,
     )  # fmt: skip
     observation = [t for t in chain if not isinstance(t, AdapterTransform)]
     return TransformedEnv(GraspEnv(hand=spec, objects=objects, seed=config.seed, sim=config.sim), Compose(*observation))

@@ -135,9 +135,15 @@ class DemoSettings:
     pre-grasp first) or "pregrasp" (the predecessor's code: it starts at the pre-grasp); `crossgrasp.demos.episodes`.
     `from_replay`: instead of recording, take the demo buffer of a saved replay (a run's `replay-<frames>` folder or
     `crossgrasp demos record`'s `buffer`), recorded with the same hand and observation settings (checked).
+    `expert`: "interpolated" (the paper's demonstrations) or "teacher": rollouts of the closed-loop teacher from the
+    env's starts (`crossgrasp.demos.teacher`, with the dotted `teacher` overrides: by default it steps in key point
+    space through the run's adapter and labels its own requests, as for distillation), e.g. to fine-tune a distilled
+    student with SAC.
     """
 
     store: str | None = "data/grasps"
+    expert: str = setting("interpolated", choices=("interpolated", "teacher"))
+    teacher: tuple[str, ...] = ("servo=keypoints", "label_joints=target", "close_keypoints=0.005")
     episodes: int = setting(0, ge=0)
     block: int = setting(25, ge=1)  # episodes recorded between two chances to checkpoint (a resumable recording)
     per_object: int = setting(20, ge=1)
@@ -286,10 +292,12 @@ class TrainConfig:
                 "collector.backend: local"
             )
         at_targets = "target" in (self.observation.adapter_joints, self.observation.key_points_at)
-        if at_targets and self.demos.episodes > 0 and not self.demos.from_replay:
+        interpolated = self.demos.expert == "interpolated"
+        if at_targets and interpolated and self.demos.episodes > 0 and not self.demos.from_replay:
             raise ValueError(
-                "demos: the recorded demonstrations observe and label at the measured joints, but observation."
-                "adapter_joints / key_points_at say target: set demos.episodes: 0 (or observation.*: measured)"
+                "demos: the interpolated demonstrations observe and label at the measured joints, but observation."
+                "adapter_joints / key_points_at say target: set demos.expert: teacher, demos.episodes: 0, or "
+                "observation.*: measured"
             )
 
     def as_dict(self) -> dict:

@@ -1,7 +1,8 @@
 """Before the first frame: demonstrations into the demo buffer, cloning of the actor, warm-up of the critics.
 
-- `seed_demos(run)`: `demos.episodes` interpolated demonstrations recorded from the grasp store (or, with
-  `demos.from_replay`, the demo buffer of a saved replay, checked against this run's keys and shapes).
+- `seed_demos(run)`: `demos.episodes` interpolated demonstrations recorded from the grasp store, or rollouts of the
+  closed-loop teacher (`demos.expert: teacher`), or, with `demos.from_replay`, the demo buffer of a saved replay,
+  checked against this run's keys and shapes.
 - `clone_actor(run)`: `sac.bc_updates` steps of `BCLoss` on cloning batches (not in the paper; off unless the recipe
   asks). It starts SAC from a policy that already reaches and closes like the demonstrations, which a short CPU
   budget cannot afford to discover; the critic still learns from scratch.
@@ -23,7 +24,7 @@ import torch
 from crossgrasp import keys
 from crossgrasp.training.builders import stored_keys
 
-__all__ = ["clone_actor", "seed_demos", "warm_up_critic"]
+__all__ = ["clone_actor", "seed_demos", "teacher_rollouts", "warm_up_critic"]
 
 
 def seed_demos(run, *, progress: bool = False) -> dict:
@@ -54,12 +55,15 @@ def seed_demos(run, *, progress: bool = False) -> dict:
         rec = RecordConfig(
             grasps_per_object=d.per_object, ibs=cfg.observation.ibs,
             num_surface_points=cfg.observation.num_surface_points, seed=cfg.seed + block, demo=DemoConfig(start=d.start),
-            sim=cfg.sim,
+            sim=cfg.sim, key_points_at=cfg.observation.key_points_at,
         )  # fmt: skip
         want = min(d.block, d.episodes - counters["demo_episodes"])
-        trajectories, stats = record_demos(
-            run.spec, store, objects, rec, max_episodes=want, start=counters["demo_episodes"], progress=progress
-        )
+        if d.expert == "teacher":
+            trajectories, stats = teacher_rollouts(run, store, objects, rec, want, counters["demo_episodes"], progress)
+        else:
+            trajectories, stats = record_demos(
+                run.spec, store, objects, rec, max_episodes=want, start=counters["demo_episodes"], progress=progress
+            )
         if trajectories:
             run.replay.extend_demos(torch.cat([t.reshape(-1) for t in trajectories]).select(*stored_keys()))
         blocks.append({k: v for k, v in stats.items() if k != "per_object"})
@@ -72,6 +76,49 @@ def seed_demos(run, *, progress: bool = False) -> dict:
             t_ckpt = time.monotonic()
     counters["demos_done"] = 1
     return _merge_blocks(blocks)
+
+
+def teacher_rollouts(run, store, objects, rec, episodes: int, start: int, progress: bool = False):
+    """`episodes` rollouts of the closed-loop teacher (`demos.teacher` overrides) from the env's starts, as demo
+    transitions: episode i is seeded with `start` + i, the teacher steps through the run's adapter (the Jacobian
+    adapter when the run has no learned one) and its policy-side action is the transition's ``"action"``.
+
+    Returns:
+        (trajectories, statistics in `record_demos`'s layout).
+    """
+    from tqdm.auto import tqdm
+
+    from crossgrasp.demos.record import make_demo_env
+    from crossgrasp.demos.rollout import TeacherExpert, expert_episode
+    from crossgrasp.demos.teacher import GraspTeacher
+    from crossgrasp.demos.teacher_config import teacher_config
+    from crossgrasp.hands import HandKinematics
+    from crossgrasp.hands.jacobian import JacobianAdapter
+
+    if run.adapter_module is not None:
+        adapter = run.adapter_module
+    else:
+        adapter = JacobianAdapter(HandKinematics(run.spec, num_surface_points=100, dtype=torch.float32))
+    teacher = GraspTeacher(run.spec, teacher_config(run.spec.name, list(run.config.demos.teacher)), adapter=adapter)
+    env = make_demo_env(run.spec, objects, rec)
+    t0, trajectories, log, per_object = time.perf_counter(), [], [], {}
+    try:
+        for i in tqdm(range(episodes), desc="teacher demos", disable=not progress):
+            traj, info = expert_episode(env, TeacherExpert(teacher), store, seed=start + i)
+            trajectories.append(traj.exclude("env_action"))
+            log.append({k: info[k] for k in ("object", "success", "steps", "ended")})
+            n, k = per_object.get(info["object"], (0, 0))
+            per_object[info["object"]] = (n + 1, k + int(info["success"]))
+    finally:
+        env.close()
+    wins, steps = sum(e["success"] for e in log), sum(e["steps"] for e in log)
+    n = len(log)
+    return trajectories, {
+        "hand": run.spec.name, "expert": "teacher", "episodes": n, "successes": wins,
+        "success_rate": wins / n if n else 0.0, "steps": steps, "mean_steps": steps / n if n else 0.0,
+        "objects": len(per_object), "seconds": time.perf_counter() - t0,
+        "per_object": {o: {"episodes": a, "successes": b} for o, (a, b) in per_object.items()}, "per_episode": log,
+    }  # fmt: skip
 
 
 def _merge_blocks(blocks: list[dict]) -> dict:
