@@ -159,7 +159,7 @@ def plot_distill_curve(run: str | Path, out: str | Path, *, title: str | None = 
     ax_val.set_title(title or f"{run.name}: the student on the validation split ({n or '?'} episodes per hand)")
     rounds = np.array([r["round"] for r in history], dtype=float)
     lifted = [r["collect"].get("lifted", r["collect"].get("teacher_success", np.nan)) for r in history]
-    ax_col.plot(rounds, 100 * np.array(lifted, dtype=float), "o-", color="tab:green", label="collected episodes lifted")
+    ax_col.plot(rounds, 100 * np.array(lifted, dtype=float), "o-", color="black", label="collected episodes lifted")
     ax_col.plot(rounds, [100 * r["teacher_share"] for r in history], "s:", color="tab:gray", label="teacher share")
     ax_col.set_ylabel("%")
     ax_col.set_ylim(0, 100)
