@@ -636,17 +636,13 @@ class DistillRun:
                 initargs=(_recipe(self.config),),
             )  # fmt: skip
         state = self.student.state_dict()
-        futures = [self._pool.submit(_collect_jobs, state, [job], share, cfg.teacher_in) for job in jobs]
-        done = {}
-        bar = tqdm(total=len(jobs), desc=f"round {self.state['round']} collect", disable=not self.progress)
-        for fut in cf.as_completed(futures):
-            for job, rows, info in fut.result():
-                done[job] = (rows, info)
-                bar.update()
-        bar.close()
+        futures = [self._pool.submit(_collect_job, state, job, share, cfg.teacher_in) for job in jobs]
+        desc = f"round {self.state['round']} collect"
+        for _ in tqdm(cf.as_completed(futures), total=len(futures), desc=desc, disable=not self.progress):
+            pass
         records = []
-        for job in jobs:
-            rows, info = done[job]
+        for fut in futures:  # in draw order
+            rows, info = fut.result()
             self.buffer.extend(info["hand"], rows)
             records.append(info)
         return records
@@ -725,20 +721,22 @@ def _init_collector(recipe: dict) -> None:
     _WORKER = DistillRun(config)
 
 
-def _collect_jobs(student_state: dict, jobs: list, share: float, teacher_in: str) -> list:
-    """A worker's episodes: [(job, states, info)] for its (hand, seed, draw seed) jobs, with the round's student."""
+def _collect_job(student_state: dict, job: tuple, share: float, teacher_in: str) -> tuple:
+    """A worker's episode: (states, info) of its (hand, seed, draw seed) job, with the round's student."""
     run = _WORKER
     run.student.load_state_dict(student_state)
-    out = []
-    for job in jobs:
-        hand, seed, draws = job
-        h = run.hands[hand]
-        rows, info = collect_episode(
-            h.env, h.teacher, run.student, h.store, seed=seed, teacher_share=share,
-            rng=np.random.default_rng(draws), teacher_in=teacher_in,
-        )  # fmt: skip
-        out.append((job, rows, info))
-    return out
+    hand, seed, draws = job
+    h = run.hands[hand]
+    return collect_episode(
+        h.env,
+        h.teacher,
+        run.student,
+        h.store,
+        seed=seed,
+        teacher_share=share,
+        rng=np.random.default_rng(draws),
+        teacher_in=teacher_in,
+    )
 
 
 def _validation_figures(actor, env, v: ValidationSettings) -> dict:
