@@ -80,7 +80,8 @@ class KeyPointTransform(Transform):
         batch = batch_of(next_tensordict, qk, 1, type(self).__name__, hint)
         dt = self.kin.lower.dtype
         C = self.spec.dof
-        for key, v in ((qk, q), (self.in_keys[-1], q_kp)):
+        checked = [(qk, q)] if q_kp is q else [(qk, q), (self.in_keys[3], q_kp)]
+        for key, v in checked:
             if v.shape[-1] != C:
                 raise ValueError(f"{key} has {v.shape[-1]} joint angles, but the hand {self.spec.name!r} has {C}")
         qf = flat(q, batch).to(dt)
