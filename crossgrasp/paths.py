@@ -26,6 +26,7 @@ from pathlib import Path
 __all__ = [
     "GRASP_STORE",
     "SHIPPED_ADAPTERS",
+    "SHIPPED_CLONE",
     "SHIPPED_POLICY",
     "checkout_root",
     "find_shipped",
@@ -34,7 +35,8 @@ __all__ = [
     "source_checkout",
 ]
 
-SHIPPED_POLICY = "checkpoints/policy/shadow_cpu/policy.pt"  # the policy `crossgrasp demo` drives two hands with
+SHIPPED_POLICY = "checkpoints/policy/student_cpu/policy.pt"  # the distilled student: `crossgrasp demo`, Table 1
+SHIPPED_CLONE = "checkpoints/policy/shadow_cpu/policy.pt"  # the old behaviour clone of open-loop demos (Shadow only)
 SHIPPED_ADAPTERS = "checkpoints/adapters"  # one `<hand>.pt` per shipped hand (`crossgrasp transfer`)
 GRASP_STORE = "data/grasps"  # the synthesised grasps (`crossgrasp synth`), one folder per hand
 

@@ -5,7 +5,8 @@
 3. `teacher_demos`: the closed-loop privileged teacher (`crossgrasp.demos.teacher`) reaching and lifting a training
    object with every shipped hand, from the env's own start, as a GIF per hand;
 4. `demonstration_gif`: an interpolated demonstration of a synthesised Shadow grasp (the shipped grasp store);
-5. `policy_demo`: the shipped policy (trained on Shadow only) driving Shadow and a transferred hand on a YCB object.
+5. `student_demo`: the shipped distilled student (one policy, trained on the five hands at once) driving several hands
+   on YCB test episodes until each lifts.
 
 Steps 3 to 5 need the shipped data (``data/grasps``, ``checkpoints/``: `crossgrasp.paths`) and return None without it.
 The caller (the `demo` verb) prints each step's result as it arrives.
@@ -22,21 +23,21 @@ from pathlib import Path
 from typing import Any
 
 from crossgrasp.hands.check import HandSummary, summarize_hand
-from crossgrasp.paths import GRASP_STORE, SHIPPED_ADAPTERS, SHIPPED_POLICY, find_shipped
+from crossgrasp.paths import GRASP_STORE, SHIPPED_POLICY, find_shipped
 
 __all__ = [
     "DEMO_OBJECT",
-    "TRANSFER_HAND",
-    "PolicyDemo",
+    "STUDENT_HANDS",
+    "StudentDemo",
     "TeacherDemo",
     "demonstration_gif",
-    "policy_demo",
     "shipped_hands",
+    "student_demo",
     "teacher_demos",
 ]
 
 DEMO_OBJECT = "005_tomato_soup_can"  # the YCB object of the IBS picture
-TRANSFER_HAND = "schunk_svh"  # the hand the shipped policy drives through its transfer adapter
+STUDENT_HANDS = ("shadow", "allegro", "schunk_svh")  # the hands the demo drives the shipped student with
 
 
 def shipped_hands() -> list[HandSummary]:
@@ -124,45 +125,77 @@ def demonstration_gif(out: str | Path, *, hand: str = "shadow", tries: int = 3) 
 
 
 @dataclasses.dataclass(frozen=True)
-class PolicyDemo:
-    """The shipped policy on one YCB object: what it is, and `crossgrasp.eval.evaluate_policy_file`'s
-    result per hand (``success_rate``, ``episodes``, ``mean_q1``, ``gif``, ...)."""
+class StudentDemo:
+    """The shipped student's episodes with one hand: the GIF is of the first that lifted (else of the last tried)."""
 
-    policy: Path
-    frames: Any
-    updates: Any
+    hand: str
+    adapter: str
+    tried: int
+    lifted: int
     object: str
-    poses: tuple[int, ...]
-    results: dict[str, dict]
+    pose: int
+    success: bool
+    steps: int
+    gif: Path
 
 
-def policy_demo(
-    out: str | Path, *, object_index: int = 2, poses: tuple[int, ...] = (0, 9), progress: bool = True
-) -> PolicyDemo | None:
-    """The shipped policy on YCB object `object_index` at test `poses`: the Shadow hand through its co-trained
-    adapter, and `TRANSFER_HAND` through its transfer adapter, with a GIF each (``out/policy_<hand>.gif``). None
-    when the policy is not shipped here."""
-    from crossgrasp.eval.episodes import evaluate_policy_file
+def student_demo(
+    out: str | Path, *, hands: tuple[str, ...] = STUDENT_HANDS, objects: int = 12, poses: tuple[int, ...] = (0, 12),
+    tries: int = 12, seed: int = 1, progress: bool = True,
+) -> tuple[Path, dict, list[StudentDemo]] | None:  # fmt: skip
+    """The shipped student (`SHIPPED_POLICY`) on the YCB test episodes of the first `objects` objects at test
+    `poses`, in that order, with each of `hands` through the adapter its recipe names
+    (`crossgrasp.eval.runner.adapter_for`), until one lifts (at most `tries` per hand), as ``out/student_<hand>.gif``.
+
+    Every episode is seeded on its own (`seed`, as `crossgrasp table1 ... episode_seed`), so each is the one Table 1
+    plays at that index. Returns (the policy file, its meta, a `StudentDemo` per hand); None when it is not shipped.
+    """
+    from crossgrasp.adaptation.checkpoint import load_adapter
+    from crossgrasp.eval.episodes import NUM_TEST_POSES, evaluate_policy
+    from crossgrasp.eval.runner import adapter_for
+    from crossgrasp.hands import load_hand
     from crossgrasp.objects import load_object_set
-    from crossgrasp.paths import shipped_path
-    from crossgrasp.training.policy import read_policy
+    from crossgrasp.training.config import ObservationSettings
+    from crossgrasp.training.env import make_grasp_env
+    from crossgrasp.training.policy import load_policy, read_policy
+    from crossgrasp.viz.episode import ending, episode_gif, follow_object
 
     policy = find_shipped(SHIPPED_POLICY)
     if policy is None:
         return None
-    out = Path(out)
-    adapters = {
-        "shadow": policy.parent / "adapter.pt",
-        TRANSFER_HAND: shipped_path(f"{SHIPPED_ADAPTERS}/{TRANSFER_HAND}.pt"),
-    }
-    counters = read_policy(policy)["meta"].get("counters", {})
-    results = {}
-    for hand, adapter in adapters.items():
-        results[hand] = evaluate_policy_file(
-            str(policy), hand, adapter=str(adapter), objects="ycb", object_limit=object_index + 1, poses=poses,
-            gif=str(out / f"policy_{hand}.gif"), episodes_of=[object_index], progress=progress,
-        )  # fmt: skip
-    return PolicyDemo(
-        policy=policy, frames=counters.get("frames", "?"), updates=counters.get("updates", "?"),
-        object=load_object_set("ycb").names[object_index], poses=tuple(poses), results=results,
-    )  # fmt: skip
+    payload = read_policy(policy)
+    obs = ObservationSettings.from_dict(payload["observation"])
+    ycb = load_object_set("ycb")
+    ycb = ycb.subset(ycb.names[:objects])
+    order = [o * NUM_TEST_POSES + p for p in poses for o in range(len(ycb.names))][:tries]
+    results = []
+    for name in hands:
+        spec = load_hand(name)
+        adapter = adapter_for(spec.name, policy)
+        env = make_grasp_env(
+            spec, obs, ycb, 12345, adapter=None if adapter is None else load_adapter(adapter, spec), split="test"
+        )
+        try:
+            actor = load_policy(policy, spec, example=env.reset())
+            lifted = 0
+            for k, index in enumerate(order):
+                r = evaluate_policy(actor, env, [index], frames=follow_object, episode_seed=seed, progress=False)
+                rec = r["records"][0]
+                lifted += rec["success"]
+                if progress:
+                    print(f"  {spec.name:<12} {rec['object']} pose {rec['pose']}: "
+                          + ("lifted" if rec["success"] else "no lift"), flush=True)  # fmt: skip
+                if rec["success"] or k == len(order) - 1:
+                    gif = episode_gif(
+                        rec["frames"], Path(out) / f"student_{spec.name}.gif", every=2, hold=12,
+                        title=f"student, {spec.name} | {rec['object']} pose {rec['pose']}", ending=ending(rec),
+                    )  # fmt: skip
+                    via = "jacobian" if adapter is None else str(adapter)
+                    demo = StudentDemo(
+                        spec.name, via, k + 1, lifted, rec["object"], rec["pose"], rec["success"], rec["steps"], gif
+                    )
+                    results.append(demo)
+                    break
+        finally:
+            env.close()
+    return policy, payload["meta"], results

@@ -38,7 +38,7 @@ def test_hands_show_unknown_hand_fails_cleanly(capsys):
     assert err.startswith("error: unknown hand 'no_such_hand'") and "valid hands" in err
 
 
-@pytest.mark.timeout(900)  # the whole `make demo` (gallery, teacher GIFs, a demonstration, four policy episodes)
+@pytest.mark.timeout(900)  # the whole `make demo` (gallery, teacher GIFs, a demonstration, the student's episodes)
 def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
@@ -56,13 +56,13 @@ def test_demo_prints_every_hand_and_writes_the_gallery(tmp_path, capsys):
         lifted = [n for n in SHIPPED if any(f"  {n} " in ln and "lifted it" in ln for ln in text.splitlines())]
         assert len(lifted) >= 4, f"the teacher lifted with {lifted} only"  # every hand, in its first 6 episodes
     from crossgrasp.paths import SHIPPED_POLICY, find_shipped
+    from crossgrasp.showcase import STUDENT_HANDS
 
-    if (
-        find_shipped(SHIPPED_POLICY) is not None
-    ):  # the shipped policy drives Shadow and a transferred hand, with a GIF each
-        for hand in ("shadow", "schunk_svh"):
-            assert (tmp_path / f"policy_{hand}.gif").stat().st_size > 10_000
-            assert f"  {hand}" in text and "success" in text
+    if find_shipped(SHIPPED_POLICY) is not None:  # the shipped student drives three hands, a GIF each
+        for hand in STUDENT_HANDS:
+            assert (tmp_path / f"student_{hand}.gif").stat().st_size > 10_000
+        lifted = [h for h in STUDENT_HANDS if any(f"  {h} " in ln and "lifted it" in ln for ln in text.splitlines())]
+        assert len(lifted) >= 2, f"the shipped student lifted with {lifted} only"  # the "a lift on two hands"
 
 
 def test_hands_generate_writes_a_hand_that_checks(tmp_path, capsys):

@@ -278,10 +278,10 @@ def test_a_distilled_student_drives_every_hand_through_the_adapters_it_was_train
     """`adapter_for`: a policy file whose meta says ``method: distill`` names its adapters in its recipe (empty: the
     Jacobian adapter for every hand); the shipped SAC policy keeps its co-trained Shadow and transfer adapters."""
     from crossgrasp.eval.runner import adapter_for
-    from crossgrasp.paths import SHIPPED_POLICY
+    from crossgrasp.paths import SHIPPED_CLONE
     from crossgrasp.training.policy import read_policy
 
-    shipped = checkout_root() / SHIPPED_POLICY
+    shipped = checkout_root() / SHIPPED_CLONE
     assert adapter_for("shadow", shipped) == shipped.parent / "adapter.pt"
     assert adapter_for("allegro", shipped) == checkout_root() / "checkpoints/adapters/allegro.pt"
     payload = read_policy(shipped)

@@ -23,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from crossgrasp.viz.ibs import ibs_picture
 
     out: Path = args.out
-    print("crossgrasp demo: the shipped hands, the teacher lifting with each, a demonstration, and the shipped policy")
+    print("crossgrasp demo: the shipped hands, the teacher lifting with each, a demonstration, and the shipped student")
     print(f"{'hand':<12}{'K':>3}{'DOF':>5}{'s_key':>7}{'links':>7}{'L_self(rest)':>14}")
     for h in showcase.shipped_hands():
         s = h.spec
@@ -52,24 +52,18 @@ def run(args: argparse.Namespace) -> int:
             f"(demo {gif['tried']} of the {gif['tries']} tried)"
         )
 
-    p = showcase.policy_demo(out)
-    if p is None:
-        print("no shipped policy (checkpoints/policy/shadow_cpu/policy.pt): skipping the policy demo")
+    print("the shipped student (one policy for every hand, distilled from the teacher) on YCB test episodes:")
+    shipped = showcase.student_demo(out)
+    if shipped is None:
+        print("  no shipped student (checkpoints/policy/student_cpu/policy.pt): skipping the student's GIFs")
         return 0
+    policy, meta, demos = shipped
     print(
-        f"the shipped policy ({p.policy.parent}: trained on Shadow only, {p.frames} frames, {p.updates} SAC updates) "
-        f"on YCB {p.object}, test poses {list(p.poses)}:"
+        f"  ({policy.parent}: trained on {', '.join(meta.get('trained_on', []))} by DAgger, rounds 0-"
+        f"{meta.get('round', '?')}, {meta.get('updates', '?')} cloning updates; its validation "
+        "and YCB figures: its README.md; the episodes below are tried in order until one lifts)"
     )
-    print(
-        "  (a behaviour clone of open-loop demonstrations, not yet a policy that grasps: with today's lift test it "
-        "lifts 27.4 % of a 12-object YCB subset with Shadow and 10.4 % with the Schunk SVH, RESULTS.md; these few "
-        "episodes may well show none)"
-    )
-    for hand, res in p.results.items():
-        q1 = res["mean_q1"]
-        print(
-            f"  {hand:<12} success {res['success_rate'] * 100:5.1f} % of {res['episodes']}, mean Q1 "
-            + ("-" if q1 != q1 else f"{q1:.3f}")
-            + f", GIF {res['gif']['path']}"
-        )
+    for d in demos:
+        verdict = f"lifted it after {d.tried} tried" if d.success else f"lifted none of the {d.tried} tried"
+        print(f"  {d.hand:<12} {d.object} pose {d.pose}, {d.steps} steps: {verdict} ({d.adapter} adapter); GIF {d.gif}")
     return 0

@@ -824,7 +824,7 @@ def _distill(run: DistillRun, config: DistillConfig, resume: bool) -> dict:
 
             entry["validation"] = run.validate(entry.get("validation"), checkpoint)
         folder = run.out / "policies" / f"round-{st['round']:03d}"
-        entry["policy"] = str(run.save_policy(folder, {"round": st["round"], "updates": st["updates"]}))
+        entry["policy"] = str(run.save_policy(folder, {"round": st["round"], "updates": st["updates"], "episodes": st["episodes"]}))
         st["history"].append(st.pop("current"))
         atomic_write_json(run.out / "history.json", st["history"])
         st["round"] += 1
