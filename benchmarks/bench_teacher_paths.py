@@ -12,7 +12,8 @@ ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/tr
   (the first distillation run's setting);
 - ``learned_target``: the teacher steps in key point space (`servo: keypoints`) through the learned adapter, which
   stands at the joint targets, and labels its own requests;
-- ``jacobian_target``: the same through the damped-least-squares Jacobian adapter (the recipe's).
+- ``jacobian_target``: the same through the damped-least-squares Jacobian adapter (the recipe's);
+- ``jacobian_target_funnel`` / ``funnel1``: the same with the approach funnel (`TeacherConfig.funnel` 0.5 / 1.0).
 
 With `--student RUN`, the student of a distillation run's checkpoint (RUN/checkpoint.pt) plays the same episodes
 alone (path ``student``, the run's own settings): the teacher against the student on the same episodes.
@@ -41,6 +42,8 @@ PATHS = {
                          "observation.key_points_at=measured", "teacher=[close_keypoints=0.005]"],
     "learned_target": ["adapters=checkpoints/adapters"],
     "jacobian_target": [],
+    "jacobian_target_funnel": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=0.5]"],
+    "jacobian_target_funnel1": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0]"],
 }  # fmt: skip
 TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
 

@@ -15,6 +15,7 @@ from crossgrasp.training.distill import (
     LabelBuffer,
     collect_episode,
     distill,
+    label_agreement,
     load_distill_config,
     mixed_loss,
 )
@@ -50,6 +51,28 @@ def test_a_short_dagger_run_brings_the_student_closer_to_the_teacher_on_held_out
     assert result["rounds"] == 2 and result["updates"] == 120
     for h in cfg.hands:
         assert after[h] < 0.7 * before[h], (h, before[h], after[h])
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    for entry in history:  # each round's new states, before the student clones them
+        fresh = entry["collect"]["agreement"]
+        assert set(fresh) <= set(cfg.hands) and sum(f["states"] for f in fresh.values()) > 0
+        assert all(np.isfinite(f["loss"]) and -1 <= f["cos_dp"] <= 1 for f in fresh.values())
+
+
+def test_label_agreement_is_perfect_on_the_students_own_actions_and_falls_with_their_opposite(tmp_path):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    run = DistillRun(_config(tmp_path, "validation.objects=[]"))
+    hand = run.config.hands[0]
+    rows = _held_out(run, hand, seed=11)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        own = run.student[hand](rows.exclude("action").clone()).select(*rows.keys())
+    same = label_agreement(run.losses[hand], own)
+    assert same["states"] == len(rows) and same["loss"] < 1e-6
+    assert min(same["cos_kp"], same["cos_dp"], same["cos_dr"]) > 0.999
+    flipped = own.clone()
+    flipped.set("action", -own.get("action"))
+    other = label_agreement(run.losses[hand], flipped)
+    assert max(other["cos_kp"], other["cos_dp"], other["cos_dr"]) < -0.999 and other["loss"] > 1e3 * same["loss"]
 
 
 def test_the_aggregated_buffer_round_trips_through_a_resume_and_a_phase_is_not_run_twice(tmp_path, monkeypatch):

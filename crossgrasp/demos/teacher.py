@@ -16,8 +16,8 @@ poses in the object's frame, joints), so it labels any state, its own or another
    all by the same share of what is left (the largest the per-step bounds allow), so that they arrive together; a
    step that would bring the hand within `reach_clearance` of the object steps away from it instead, and one that
    would take it below the table is raised;
-3. **approach** (on the line: lateral offset <= `line_tolerance`, angle <= `angle_tolerance`): straight along the
-   approach axis, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the lateral offset and
+3. **approach** (on the line: lateral offset <= `line_tolerance` (+ `funnel` x the distance back along it), angle <=
+   `angle_tolerance`): straight along the approach axis, slowed to `slow_speed` x the bound over the last `slow_distance`, correcting the lateral offset and
    the angle on the way; over the last `preshape_distance` the fingers close toward the grasp's joints in proportion
    (a human's pre-shaping), so that they reach them as the palm arrives. The object moving more than `push_tolerance`
    since the approach began (or, with `retreat_on_touch`, any touch farther out than `contact_distance`) sends the
@@ -340,7 +340,7 @@ class GraspTeacher:
         # the object ahead (tilting it) or swinging between reach and approach as the object rocks
         stuck = self._stalled(H, G)
         on_line = (
-            lateral <= cfg.line_tolerance
+            lateral <= cfg.line_tolerance + cfg.funnel * max(0.0, -along)
             and angle <= cfg.angle_tolerance
             and -self.backoff[self.index] - cfg.line_tolerance <= along <= cfg.arrive_tolerance
         )

@@ -28,6 +28,10 @@ class TeacherConfig:
             first whose approach clears the object, see `sweep_clearance`).
         sweep_clearance: the open hand swept along the approach must clear the object by this.
         line_tolerance, angle_tolerance: the palm is on the approach line within this lateral offset and angle.
+        funnel: the lateral offset that still counts as on the line grows by this much per metre the palm is back
+            from the grasp along it (0: a cylinder of `line_tolerance`): a hand a little off the line approaches,
+            correcting as it goes, instead of reaching back to the pre-grasp, so that the labels near the object
+            form one field a student can follow (the teacher's own lifts: BENCHMARKS.md "Distillation").
         arrive_tolerance, arrive_angle: the hand is at the grasp within these.
         track_tolerance: the measured joints track their targets within this (rad, every joint) before the stop.
         close_tolerance, close_keypoints: the joint targets within `close_tolerance` of the grasp's (rad, every joint),
@@ -113,6 +117,7 @@ class TeacherConfig:
     open_amounts: tuple[float, ...] = (0.4, 0.2, 0.0, 0.6)
     sweep_clearance: float = setting(0.003, ge=0)
     line_tolerance: float = setting(0.01, gt=0)
+    funnel: float = setting(0.0, ge=0)
     angle_tolerance: float = setting(0.25, gt=0)
     arrive_tolerance: float = setting(0.003, gt=0)
     arrive_angle: float = setting(0.05, gt=0)

@@ -9,7 +9,8 @@ not depend on K: `Student` holds one `ProbabilisticActor` per hand around the sa
    probability `teacher_share[round]` and else the student's (deterministic), always through that hand's adapter.
    Every visited state is recorded with the student's observation and the teacher's label at that state
    (`GraspTeacher.act`, in the shared key point space) into that hand's buffer (`LabelBuffer`: TorchRL replay buffers,
-   memory-mapped on disk; the IBS kept in float16; the next observation is not needed);
+   memory-mapped on disk; the IBS kept in float16; the next observation is not needed); the student's agreement with
+   the labels of these new states, before it is trained on them, goes into the round's history (`label_agreement`);
 2. **clone**: `updates` steps of the cloning loss (`BCLoss`, with its stop term) on batches drawn from all hands' buffers
    in proportion to their sizes (`stop_share` of each hand's part stop labels); a batch with hands of K = 4 and 5 is
    split by hand, each part through its hand's actor, and the losses averaged with the parts' sizes as weights
@@ -55,6 +56,7 @@ __all__ = [
     "collect_episode",
     "distill",
     "is_distill_recipe",
+    "label_agreement",
     "load_distill_config",
     "load_training_recipe",
     "mixed_loss",
@@ -347,6 +349,28 @@ class LabelBuffer:
         return None
 
 
+def label_agreement(loss, data: TensorDictBase, chunk: int = 1024) -> dict:
+    """How far a hand's deterministic student agrees with the teacher's labels on `data` ([N] labelled states):
+    ``loss`` (the cloning loss, `BCLoss` `loss`'s), and the mean cosine between the student's action and the label
+    for the key point displacements (``cos_kp``), dp (``cos_dp``) and dr (``cos_dr``), and ``states``."""
+    from crossgrasp.layout import ActionLayout
+
+    out, k = {"loss": 0.0, "cos_kp": 0.0, "cos_dp": 0.0, "cos_dr": 0.0}, len(data)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for i in range(0, k, chunk):
+            part = data[i : i + chunk].clone()
+            if keys.IBS in part:
+                part.set(keys.IBS, part.get(keys.IBS).float())
+            n = len(part)
+            out["loss"] += float(loss(part)["loss_bc"]) * n
+            pred = loss.actor(part.exclude("action"))["action"]
+            label = part.get("action")
+            sl = ActionLayout.policy_slices((label.shape[-1] - 7) // 6)
+            for name, s in (("cos_kp", sl.keypoints), ("cos_dp", sl.dp), ("cos_dr", sl.dr)):
+                out[name] += float(torch.nn.functional.cosine_similarity(pred[:, s], label[:, s], dim=-1).sum())
+    return {**{name: v / max(k, 1) for name, v in out.items()}, "states": k}
+
+
 def mixed_loss(losses: dict, batch: dict[str, TensorDictBase]) -> tuple[torch.Tensor, dict[str, float]]:
     """The cloning loss of a batch over several hands: each hand's part through its own `BCLoss` (its actor, its
     bounds), averaged with the parts' sizes as weights; returns (loss, each hand's loss)."""
@@ -602,6 +626,7 @@ class DistillRun:
         share = cfg.rounds.share(st["round"])
         names = list(self.hands)
         records = []
+        self.fresh = {}
         if cfg.rounds.processes > 1:
             return self._collect_in_workers(share)
         n = cfg.rounds.episodes_in(st["round"])
@@ -613,6 +638,7 @@ class DistillRun:
                 teacher_in=cfg.rounds.teacher_in,
             )  # fmt: skip
             self.buffer.extend(h.spec.name, rows)
+            self.fresh.setdefault(h.spec.name, []).append(rows)
             records.append(info)
         return records
 
@@ -644,8 +670,14 @@ class DistillRun:
         for fut in futures:  # in draw order
             rows, info = fut.result()
             self.buffer.extend(info["hand"], rows)
+            self.fresh.setdefault(info["hand"], []).append(rows)
             records.append(info)
         return records
+
+    def agreement(self) -> dict:
+        """The student's agreement with the teacher on the states the last collection visited, before it clones them
+        (held out by construction): per hand, `label_agreement`."""
+        return {h: label_agreement(self.losses[h], torch.cat(rows)) for h, rows in getattr(self, "fresh", {}).items()}
 
     def close(self) -> None:
         """Shut the collection workers down (if any)."""
@@ -803,7 +835,7 @@ def _distill(run: DistillRun, config: DistillConfig, resume: bool) -> dict:
             entry["collect"] = {
                 "episodes": len(records), "lifted": float(np.mean([r["success"] for r in records])),
                 "teacher_steps": float(np.mean([r["teacher_steps"] for r in records])),
-                "states": run.buffer.sizes(),
+                "states": run.buffer.sizes(), "agreement": run.agreement(),
             }  # fmt: skip
             st["phase"] = "clone"
             st["seconds"] += time.perf_counter() - t0
@@ -824,7 +856,8 @@ def _distill(run: DistillRun, config: DistillConfig, resume: bool) -> dict:
 
             entry["validation"] = run.validate(entry.get("validation"), checkpoint)
         folder = run.out / "policies" / f"round-{st['round']:03d}"
-        entry["policy"] = str(run.save_policy(folder, {"round": st["round"], "updates": st["updates"], "episodes": st["episodes"]}))
+        meta = {"round": st["round"], "updates": st["updates"], "episodes": st["episodes"]}
+        entry["policy"] = str(run.save_policy(folder, meta))
         st["history"].append(st.pop("current"))
         atomic_write_json(run.out / "history.json", st["history"])
         st["round"] += 1
