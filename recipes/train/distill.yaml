@@ -34,8 +34,12 @@ rounds:
   stop_share: 0.125
   teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
   processes: 2             # collection workers (the 2-core box: one per core)
-teacher: [close_keypoints=0.005, servo=keypoints]   # the teacher steps in key point space through the student's
-                       # adapter and labels its own requests; closed when the key points are within 5 mm of the grasp's
+teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0]   # the teacher steps in key point space through the
+                       # student's adapter and labels its own requests; closed when the key points are within 5 mm of
+                       # the grasp's; funnel: a hand off the approach line by up to the distance it is back along it
+                       # approaches, correcting on the way, instead of reaching back out to the pre-grasp (without it
+                       # the labels at the student's own states near the object pointed away from it: the student
+                       # hovered; RESULTS.md "Issue 22, third session")
 buffer_capacity: 40000     # per hand: 20 rounds x 40 episodes x ~150 states fill ~24k each
 validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
