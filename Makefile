@@ -60,14 +60,15 @@ gallery: $(STAMP)
 notebooks: $(STAMP)
 	$(BIN)/python tools/run_notebooks.py
 
-# Table 1 on the whole YCB test split (recipes/eval/table1.yaml: 73 objects x 24 poses x 5 hands, ~6 h of 2 cores), in
-# chunks of 4 objects written as they finish: stop it at any time and run it again to go on. Then the table and the
-# per-object heat map.
-TABLE1 := eval/table1
+# Table 1 of the shipped student on the whole YCB test split (recipes/eval/table1_student.yaml: 73 objects x 24 poses
+# x 5 hands, ~6 h of 2 cores), in chunks of 4 objects written as they finish: stop it at any time and run it again to
+# go on. Then the table and the per-object heat map. The old clone's: make table1 TABLE1=eval/table1 PLOT=table1_full
+TABLE1 := eval/table1_student
+PLOT := table1_student
 # ATEN_CPU_CAPABILITY=avx2: the committed records ran torch's AVX2 kernels (an AVX-512 machine rounds differently).
 table1: $(STAMP)
 	ATEN_CPU_CAPABILITY=avx2 $(BIN)/crossgrasp table1 $(TABLE1) --resume
-	$(BIN)/crossgrasp table1 $(TABLE1) --report --plot docs/img/table1_full.png
+	$(BIN)/crossgrasp table1 $(TABLE1) --report --plot docs/img/$(PLOT).png
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
