@@ -135,6 +135,45 @@ def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
     )
 
 
+@pytest.mark.parametrize("funnel", [0.0, 1.0])
+def test_with_a_funnel_a_hand_off_the_line_approaches_instead_of_reaching_back_out(funnel):
+    """The open hand 5 cm back along the approach line and 2 cm off it, turned as the grasp: without a funnel the
+    teacher reaches (back toward the pre-grasp); with `funnel` 1.0 (6 cm of tolerance there) it approaches, closing in on
+    the grasp every few steps and never backing out, and closes."""
+    spec, env = _env(*CASES[0])
+    teacher = GraspTeacher(spec, TeacherConfig(funnel=funnel))
+    store = GraspStore(GRASPS, spec.name)
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        i = teacher.reset(store.load(env.object_name), state, env.object_query)
+        G = teacher.grasp_pose(state)
+        off = G.copy()
+        off[:3, 3] += -0.05 * G[:3, 2] + 0.02 * G[:3, 0]
+        root = off @ teacher.root_in_hand
+        env.world.reset_hand(root[:3, 3], matrix_to_quat(root[:3, :3]), teacher.grasps[3][i])
+        state = TeacherState.from_env(env)
+        a = teacher.act(state)
+        if funnel == 0.0:
+            assert a.phase == "reach"
+            return
+        assert a.phase == "approach"
+        gaps, phases = [], []
+        for _ in range(80):
+            env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))
+            state = TeacherState.from_env(env)
+            a = teacher.act(state)
+            phases.append(a.phase)
+            gaps.append(np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(G)))
+            if a.phase in ("close", "stop"):
+                break
+    finally:
+        env.close()
+    assert "reach" not in phases and phases[-1] in ("close", "stop") and gaps[-1] < 0.01
+    assert all(later <= earlier + 1e-3 for earlier, later in zip(gaps, gaps[5:], strict=False))  # no backing out
+
+
 def test_the_open_loop_expert_plays_the_same_episode_toward_the_same_grasp():
     spec, env = _env(*CASES[0])
     teacher = GraspTeacher(spec)
