@@ -13,7 +13,9 @@ ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/tr
 - ``learned_target``: the teacher steps in key point space (`servo: keypoints`) through the learned adapter, which
   stands at the joint targets, and labels its own requests;
 - ``jacobian_target``: the same through the damped-least-squares Jacobian adapter (the recipe's);
-- ``jacobian_target_funnel`` / ``funnel1``: the same with the approach funnel (`TeacherConfig.funnel` 0.5 / 1.0).
+- ``jacobian_target_funnel`` / ``funnel1``: the same with the approach funnel (`TeacherConfig.funnel` 0.5 / 1.0);
+- ``jacobian_target_direct``: funnel 1.0 and no swing out on the reach (`swing_clearance` 0);
+- ``jacobian_target_direct_argmin``: and the grasp re-chosen as the cheapest at every reach step (`switch_ratio` 1).
 
 With `--student RUN`, the student of a distillation run's checkpoint (RUN/checkpoint.pt) plays the same episodes
 alone (path ``student``, the run's own settings): the teacher against the student on the same episodes.
@@ -44,6 +46,9 @@ PATHS = {
     "jacobian_target": [],
     "jacobian_target_funnel": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=0.5]"],
     "jacobian_target_funnel1": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0]"],
+    "jacobian_target_direct": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0]"],
+    "jacobian_target_direct_argmin": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, "
+                                      "switch_ratio=1.0]"],
 }  # fmt: skip
 TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
 

@@ -6,7 +6,7 @@
 # CPU-sized transformer (crossgrasp.models.ModelConfig defaults). The student is the paper's network; what differs from
 # the paper is how it learns (DAgger from a teacher instead of 800k SAC updates; CrossDex, ICLR 2025, does the same).
 # Memory: a labelled state keeps s_key, the IBS in float16 and the label (LabelBuffer.bytes_per_state; BENCHMARKS.md),
-# 13.3 KiB at 512 IBS points: the five buffers at capacity (5 x 40k) ~ 2.5 GiB of memory-mapped disk (500k states:
+# 13.3 KiB at 512 IBS points: the five buffers at capacity (5 x 60k) ~ 3.8 GiB of memory-mapped disk (500k states:
 # 6.3 GiB); each collection's checkpoint is a copy of them (runs/distill/cpu/buffer).
 kind: distill
 hands: [shadow, schunk_svh, allegro, mano, rutgers]
@@ -24,7 +24,7 @@ model: {}
 rounds:
   rounds: 20
   first_episodes: 240      # round 0: the teacher alone, a broad start (40 episodes are memorised, not generalised)
-  episodes: 40             # per round after it, over the five training hands
+  episodes: 120            # per round after it, over the five training hands (40 in runs v3-v4)
   teacher_share: [1.0, 0.5, 0.25, 0.0]   # DAgger's beta per round; 0 from the fourth round on
   updates: 4000            # per round (the student underfits: at 1,500 updates its error was ~half the label)
   batch_size: 64
@@ -34,18 +34,20 @@ rounds:
   stop_share: 0.125
   teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
   processes: 2             # collection workers (the 2-core box: one per core)
-teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0]   # the teacher steps in key point space through the
-                       # student's adapter and labels its own requests; closed when the key points are within 5 mm of
-                       # the grasp's; funnel: a hand off the approach line by up to the distance it is back along it
-                       # approaches, correcting on the way, instead of reaching back out to the pre-grasp (without it
-                       # the labels at the student's own states near the object pointed away from it: the student
-                       # hovered; RESULTS.md "Issue 22, third session")
-buffer_capacity: 40000     # per hand: 20 rounds x 40 episodes x ~150 states fill ~24k each
+teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, switch_ratio=1.0]
+                       # the teacher steps in key point space through the student's adapter and labels its own
+                       # requests; closed when the key points are within 5 mm of the grasp's. The rest makes its
+                       # labels a function of the state a student can follow (RESULTS.md "Issue 22, third session"):
+                       # funnel: a hand off the approach line by up to the distance it is back along it approaches,
+                       # correcting on the way, instead of reaching back out to the pre-grasp; swing_clearance 0: the
+                       # reach does not swing out around the object; switch_ratio 1: at every reach step the grasp
+                       # is the one reachable soonest from where the hand is, whatever it chose before
+buffer_capacity: 60000     # per hand: 20 rounds (240 + 19 x 120 episodes, ~150 states each) ~75k; the last 60k kept
 validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
   poses: [0, 8, 16]        # 48 objects x 3 poses = 144 episodes per hand
   max_steps: 200
-  every: 4                 # rounds: a validation is 720 episodes of up to 200 steps (~1 h of one core while the
+  every: 3                 # rounds: a validation is 720 episodes of up to 200 steps (~1 h of one core while the
                            # student seldom stops), a round ~5-10 min
   processes: 2             # hands validated at once, one process each
 env:
