@@ -123,8 +123,8 @@ def test_plot_runs(tmp_path):
 
 
 def test_a_distillation_runs_learning_curve(tmp_path):
-    """A folder with a distillation state.json gets the per-round, per-hand picture; a run with no finished round
-    is refused with what is missing."""
+    """A folder with a distillation state.json (or, shipped, a history.json) gets the per-round, per-hand picture;
+    a run with no finished round is refused with what is missing."""
     from crossgrasp.viz.curves import plot_distill_curve, plot_runs
 
     run = tmp_path / "distill"
@@ -141,6 +141,10 @@ def test_a_distillation_runs_learning_curve(tmp_path):
     (run / "state.json").write_text(json.dumps({"round": 0, "history": []}))
     with pytest.raises(ValueError, match="no finished distillation round"):
         plot_distill_curve(run, tmp_path / "x.png")
+    shipped = tmp_path / "student"  # a shipped student's folder: its history.json, no state.json
+    shipped.mkdir()
+    (shipped / "history.json").write_text(json.dumps(history))
+    assert plot_runs([shipped]) == shipped / "learning_curve.png"
 
 
 # -- shipped files ------------------------------------------------------------------------------------------------

@@ -109,12 +109,18 @@ def plot_learning_curve(run: str | Path, out: str | Path, *, title: str | None =
 
 
 def _distill_history(run: str | Path) -> list[dict] | None:
-    """A distillation run's round records (its state.json's ``history``; None when the folder is not one)."""
+    """A distillation run's round records: its state.json's ``history``, or, in a folder without one (a shipped
+    student's, checkpoints/policy/student_cpu), its ``history.json``; None when the folder is neither."""
     path = Path(run) / "state.json"
+    if path.exists():
+        state = json.loads(path.read_text())
+        return state.get("history") if isinstance(state, dict) and "round" in state else None
+    path = Path(run) / "history.json"
     if not path.exists():
         return None
-    state = json.loads(path.read_text())
-    return state.get("history") if isinstance(state, dict) and "round" in state else None
+    history = json.loads(path.read_text())
+    ok = isinstance(history, list) and all(isinstance(r, dict) and "round" in r for r in history)
+    return history if ok else None
 
 
 def plot_distill_curve(run: str | Path, out: str | Path, *, title: str | None = None) -> Path:
