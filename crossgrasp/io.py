@@ -47,6 +47,7 @@ __all__ = [
     "json_safe",
     "load_payload",
     "old_dir",
+    "remove_leftovers",
     "remove_tree",
     "replace_dir",
     "temp_dir_beside",
@@ -261,6 +262,19 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def remove_leftovers(folder: str | os.PathLike) -> list[Path]:
+    """Remove what killed writes left in `folder` (its ``.tmp-`` files and folders); returns what was removed. Only
+    for a folder no other process is writing into at the time (a live write's temporary file would go too)."""
+    folder = Path(folder)
+    gone = sorted(folder.glob(f"{TMP_PREFIX}*")) if folder.is_dir() else []
+    for p in gone:
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+    return gone
 
 
 def remove_tree(path: str | os.PathLike, aside_name: str | None = None) -> None:

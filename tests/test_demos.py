@@ -182,8 +182,11 @@ def test_store_round_trip_summary_and_errors(tmp_path):
     (store.folder / "c.npz").write_bytes(b"not a zip")
     with pytest.raises(GraspStoreError, match="unreadable"):
         store.load("c")
-    grasps = store.scan(repair=True)
+    (store.folder / ".tmp-d.npz.x1y2").write_bytes(b"half")  # what a kill in the middle of a write leaves
+    assert store.done() == ["a", "b", "c"]  # not an object
+    grasps = store.scan(repair=True)  # a writer resuming removes it
     assert set(grasps) == {"a", "b"} and (store.folder / "c.npz.corrupt").exists()
+    assert not [p for p in store.folder.iterdir() if p.name.startswith(".")]
     with pytest.raises(ValueError, match="plain name"):
         store.path("../x")
     with pytest.raises(GraspStoreError, match="disagree"):

@@ -152,7 +152,14 @@ class GraspStore:
         return sorted(p.stem for p in self.folder.glob("*.npz"))
 
     def scan(self, *, repair: bool = False) -> dict[str, ObjectGrasps]:
-        """Load every object's grasps; with `repair`, unreadable files are moved aside (``.corrupt``) and skipped."""
+        """Load every object's grasps; with `repair` (a writer resuming: no other process may write here meanwhile),
+        unreadable files are moved aside (``.corrupt``) and skipped, and the temporary files of writes a kill cut
+        short are removed."""
+        if repair:
+            from crossgrasp.io import remove_leftovers
+
+            for p in remove_leftovers(self.folder):
+                log.warning("removed %s, left by a write that was killed", p)
         out = {}
         for obj in self.done():
             try:
