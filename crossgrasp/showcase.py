@@ -141,7 +141,7 @@ class StudentDemo:
 
 def student_demo(
     out: str | Path, *, hands: tuple[str, ...] = STUDENT_HANDS, objects: int = 12, poses: tuple[int, ...] = (0, 12),
-    tries: int = 12, seed: int = 1, progress: bool = True,
+    tries: int = 16, seed: int = 1, progress: bool = True,
 ) -> tuple[Path, dict, list[StudentDemo]] | None:  # fmt: skip
     """The shipped student (`SHIPPED_POLICY`) on the YCB test episodes of the first `objects` objects at test
     `poses`, in that order, with each of `hands` through the adapter its recipe names

@@ -2,7 +2,8 @@
 
     python tools/ship_student.py runs/distill/cpu --round 2
 
-Writes ``policy.pt`` (the snapshot's file, byte for byte) and ``validation.json``: the run's history entry of that
+Writes ``policy.pt`` (the snapshot's file, byte for byte), ``history.json`` (the run's rounds up to that one:
+`crossgrasp plot-run` draws the learning curve from it) and ``validation.json``: the run's history entry of that
 round (its collection, cloning loss and validation figures, with Wilson 95 % intervals added), the counters, the
 policy's sha256, and the commit of the code that trained it. The README beside them is written by hand from these.
 """
@@ -45,6 +46,7 @@ def main() -> int:
     tmp = args.out / "policy.pt.tmp"
     shutil.copyfile(source, tmp)
     tmp.replace(args.out / "policy.pt")
+    atomic_write_json(args.out / "history.json", [e for e in history if e["round"] <= args.round])
     atomic_write_json(
         args.out / "validation.json",
         {
