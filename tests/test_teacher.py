@@ -47,6 +47,36 @@ def _first_step(teacher: GraspTeacher):
         env.close()
 
 
+def _placed_off_line(env, teacher: GraspTeacher, store, back: float, side: float, joints):
+    """Reset seed 0, choose the grasp, and put the hand `back` m back along its approach line and `side` m off it
+    (turned as the grasp), with the joints `joints(teacher, i)`; returns (state, grasp index, grasp pose)."""
+    env.set_seed(0)
+    env.reset()
+    state = TeacherState.from_env(env)
+    i = teacher.reset(store.load(env.object_name), state, env.object_query)
+    G = teacher.grasp_pose(state)
+    off = G.copy()
+    off[:3, 3] += -back * G[:3, 2] + side * G[:3, 0]
+    root = off @ teacher.root_in_hand
+    env.world.reset_hand(root[:3, 3], matrix_to_quat(root[:3, :3]), joints(teacher, i))
+    return TeacherState.from_env(env), i, G
+
+
+def _follow(env, teacher: GraspTeacher, a, measure, steps: int = 80):
+    """Step the env with the teacher's actions from action `a` until it closes or stops (at most `steps`); returns
+    (the phases, `measure(state)` after each step, the last state)."""
+    phases, seen = [], []
+    for _ in range(steps):
+        env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))
+        state = TeacherState.from_env(env)
+        a = teacher.act(state)
+        phases.append(a.phase)
+        seen.append(measure(state))
+        if a.phase in ("close", "stop"):
+            break
+    return phases, seen, state
+
+
 @pytest.mark.parametrize(("hand", "obj"), CASES)
 def test_the_teacher_lifts_a_smoke_object_from_the_envs_start(hand, obj):
     spec, env = _env(hand, obj)
@@ -96,17 +126,11 @@ def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
     teacher = GraspTeacher(spec)
     store = GraspStore(GRASPS, spec.name)
     try:
-        env.set_seed(0)
-        env.reset()
-        state = TeacherState.from_env(env)
-        i = teacher.reset(store.load(env.object_name), state, env.object_query)
-        G = teacher.grasp_pose(state)
-        off = G.copy()
-        off[:3, 3] += -0.05 * G[:3, 2] + 0.04 * G[:3, 0]  # 5 cm back and 4 cm sideways
-        q_half = 0.5 * (teacher.grasps[1][i] + teacher.grasps[3][i])
-        root = off @ teacher.root_in_hand
-        env.world.reset_hand(root[:3, 3], matrix_to_quat(root[:3, :3]), q_half)
-        state = TeacherState.from_env(env)
+
+        def half(t, i):  # the fingers half closed
+            return 0.5 * (t.grasps[1][i] + t.grasps[3][i])
+
+        state, i, G = _placed_off_line(env, teacher, store, 0.05, 0.04, half)  # 5 cm back and 4 cm sideways
         P = G.copy()
         P[:3, 3] -= teacher.backoff[i] * G[:3, 2]
         before = np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(P))
@@ -114,15 +138,11 @@ def test_from_a_state_off_its_path_the_teacher_drives_back_toward_the_grasp():
         assert a.phase == "reach"
         _, _, dq, _ = ActionLayout.split_env(a.env_action, spec.dof)
         assert float(dq @ teacher.closing) < 0  # opening
-        phases, to_pre = [], []
-        for _ in range(80):
-            env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))
-            state = TeacherState.from_env(env)
-            a = teacher.act(state)
-            phases.append(a.phase)
-            to_pre.append(np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(P)))
-            if a.phase in ("close", "stop"):
-                break
+
+        def to_pregrasp(st):
+            return np.linalg.norm(teacher._palm(teacher.hand_pose(st)) - teacher._palm(P))
+
+        phases, to_pre, state = _follow(env, teacher, a, to_pregrasp)
         after = np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(teacher.grasp_pose(state)))
     finally:
         env.close()
@@ -144,30 +164,17 @@ def test_with_a_funnel_a_hand_off_the_line_approaches_instead_of_reaching_back_o
     teacher = GraspTeacher(spec, TeacherConfig(funnel=funnel))
     store = GraspStore(GRASPS, spec.name)
     try:
-        env.set_seed(0)
-        env.reset()
-        state = TeacherState.from_env(env)
-        i = teacher.reset(store.load(env.object_name), state, env.object_query)
-        G = teacher.grasp_pose(state)
-        off = G.copy()
-        off[:3, 3] += -0.05 * G[:3, 2] + 0.02 * G[:3, 0]
-        root = off @ teacher.root_in_hand
-        env.world.reset_hand(root[:3, 3], matrix_to_quat(root[:3, :3]), teacher.grasps[3][i])
-        state = TeacherState.from_env(env)
+        state, _, G = _placed_off_line(env, teacher, store, 0.05, 0.02, lambda t, i: t.grasps[3][i])
         a = teacher.act(state)
         if funnel == 0.0:
             assert a.phase == "reach"
             return
         assert a.phase == "approach"
-        gaps, phases = [], []
-        for _ in range(80):
-            env.step(TensorDict({"action": torch.as_tensor(a.env_action, dtype=torch.float32)}, []))
-            state = TeacherState.from_env(env)
-            a = teacher.act(state)
-            phases.append(a.phase)
-            gaps.append(np.linalg.norm(teacher._palm(teacher.hand_pose(state)) - teacher._palm(G)))
-            if a.phase in ("close", "stop"):
-                break
+
+        def gap(st):
+            return np.linalg.norm(teacher._palm(teacher.hand_pose(st)) - teacher._palm(G))
+
+        phases, gaps, _ = _follow(env, teacher, a, gap)
     finally:
         env.close()
     assert "reach" not in phases and phases[-1] in ("close", "stop") and gaps[-1] < 0.01
