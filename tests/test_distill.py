@@ -280,3 +280,16 @@ def test_balanced_cloning_weighs_the_key_points_dp_and_dr_a_third_each():
     torch.testing.assert_close(balanced - 1.0, torch.tensor(1.0 / 9))
     with pytest.raises(ValueError, match="balance_parts needs a 6K \\+ 7"):
         BCLoss(Fixed(), torch.ones(10), balance_parts=True)
+
+
+def test_the_cloning_updates_run_on_clone_threads_and_give_the_threads_back(tmp_path, monkeypatch):
+    run = DistillRun(_config(tmp_path, "rounds.clone_threads=2", "validation.objects=[]"))
+    seen = []
+    monkeypatch.setattr(DistillRun, "_clone_updates", lambda self, cfg, sums: seen.append(torch.get_num_threads()))
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        run.clone()
+        assert seen == [2] and torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -91,6 +91,8 @@ class RoundSettings:
             the adapter: a path a student acting through the adapter cannot follow when the teacher steps in joints).
         processes: collect in this many worker processes (spawned once per run, each with every training hand's
             env, teacher and store; the student's weights sent each round); 1: in the run's process.
+        clone_threads: torch's threads for the cloning updates (None: as the process has them; the collection
+            workers are idle meanwhile, so on a 2-core box 2 uses the core the collection used).
     """
 
     rounds: int = setting(20, ge=1)
@@ -105,6 +107,7 @@ class RoundSettings:
     stop_share: float = setting(0.125, ge=0, lt=1)
     teacher_in: str = setting("adapter", choices=("adapter", "joints"))
     processes: int = setting(1, ge=1)
+    clone_threads: int | None = setting(None, ge=1)
 
     def __post_init__(self) -> None:
         if not self.teacher_share or any(not 0.0 <= b <= 1.0 for b in self.teacher_share):
@@ -686,11 +689,21 @@ class DistillRun:
             self._pool = None
 
     def clone(self) -> dict:
-        """This round's cloning updates; returns the mean loss per hand."""
-        from tqdm.auto import tqdm
-
+        """This round's cloning updates (with `rounds.clone_threads` torch threads); returns the mean loss per hand."""
         cfg = self.config.rounds
         sums: dict[str, list] = {}
+        threads = torch.get_num_threads()
+        if cfg.clone_threads is not None:
+            torch.set_num_threads(cfg.clone_threads)
+        try:
+            self._clone_updates(cfg, sums)
+        finally:
+            torch.set_num_threads(threads)
+        return {k: float(np.mean(v)) for k, v in sums.items()}
+
+    def _clone_updates(self, cfg: RoundSettings, sums: dict[str, list]) -> None:
+        from tqdm.auto import tqdm
+
         for _ in tqdm(range(cfg.updates), desc=f"round {self.state['round']} clone", disable=not self.progress):
             loss, parts = mixed_loss(self.losses, self.buffer.sample(cfg.batch_size))
             if not torch.isfinite(loss):
@@ -701,7 +714,6 @@ class DistillRun:
             self.state["updates"] += 1
             for k, v in parts.items():
                 sums.setdefault(k, []).append(v)
-        return {k: float(np.mean(v)) for k, v in sums.items()}
 
     def validate(self, done: dict | None = None, on_hand: Callable[[dict], None] | None = None) -> dict:
         """The deterministic student on the validation episodes, per hand (the held-out hands marked ``held_out``).
