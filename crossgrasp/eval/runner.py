@@ -33,7 +33,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from crossgrasp.eval.episodes import NUM_TEST_POSES, summarize_episodes
-from crossgrasp.paths import checkout_root, in_checkout
+from crossgrasp.paths import SHIPPED_ADAPTERS, checkout_root, in_checkout
 
 __all__ = [
     "DEFAULT_POLICY",
@@ -86,7 +86,7 @@ def adapter_for(hand: str, policy: str | Path, root: str | Path | None = None) -
     elif hand == "shadow":
         path = Path(policy).parent / "adapter.pt"
     else:
-        path = root / "checkpoints" / "adapters" / f"{hand}.pt"
+        path = root / SHIPPED_ADAPTERS / f"{hand}.pt"
     return path if path.exists() else None
 
 

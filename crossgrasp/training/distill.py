@@ -562,6 +562,7 @@ class DistillRun:
         )  # fmt: skip
         self.rng = np.random.default_rng(config.seed)
         self._pool = None  # the collection workers (`rounds.processes` > 1), started at the first collection
+        self.fresh: dict[str, list] = {}  # hand -> the last collection's labelled states, until `agreement` scores them
         self.state = {"round": 0, "phase": "collect", "episodes": 0, "updates": 0, "history": [], "seconds": 0.0}
 
     def _adapter(self, spec: HandSpec):
@@ -629,7 +630,7 @@ class DistillRun:
         share = cfg.rounds.share(st["round"])
         names = list(self.hands)
         records = []
-        self.fresh = {}
+        self.fresh.clear()
         if cfg.rounds.processes > 1:
             return self._collect_in_workers(share)
         n = cfg.rounds.episodes_in(st["round"])
@@ -679,8 +680,9 @@ class DistillRun:
 
     def agreement(self) -> dict:
         """The student's agreement with the teacher on the states the last collection visited, before it clones them
-        (held out by construction): per hand, `label_agreement`."""
-        return {h: label_agreement(self.losses[h], torch.cat(rows)) for h, rows in getattr(self, "fresh", {}).items()}
+        (held out by construction): per hand, `label_agreement`. The states are let go once scored."""
+        fresh, self.fresh = self.fresh, {}
+        return {h: label_agreement(self.losses[h], torch.cat(rows)) for h, rows in fresh.items()}
 
     def close(self) -> None:
         """Shut the collection workers down (if any)."""
@@ -772,15 +774,9 @@ def _collect_job(student_state: dict, job: tuple, share: float, teacher_in: str)
     hand, seed, draws = job
     h = run.hands[hand]
     return collect_episode(
-        h.env,
-        h.teacher,
-        run.student,
-        h.store,
-        seed=seed,
-        teacher_share=share,
-        rng=np.random.default_rng(draws),
+        h.env, h.teacher, run.student, h.store, seed=seed, teacher_share=share, rng=np.random.default_rng(draws),
         teacher_in=teacher_in,
-    )
+    )  # fmt: skip
 
 
 def _validation_figures(actor, env, v: ValidationSettings) -> dict:
