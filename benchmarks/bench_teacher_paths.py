@@ -16,6 +16,9 @@ ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/tr
 - ``jacobian_target_funnel`` / ``funnel1``: the same with the approach funnel (`TeacherConfig.funnel` 0.5 / 1.0);
 - ``jacobian_target_direct``: funnel 1.0 and no swing out on the reach (`swing_clearance` 0);
 - ``jacobian_target_direct_argmin``: and the grasp re-chosen as the cheapest at every reach step (`switch_ratio` 1).
+- ``straight``: the recipe's teacher (`grasps: straight`, grasps made at each start: straight in along the palm
+  normal, no turn). It needs no stored grasps, so its episodes are drawn from every training object, not only those
+  a store holds grasps of: the same seeds are other episodes than the other paths'.
 
 With `--student RUN`, the student of a distillation run's checkpoint (RUN/checkpoint.pt) plays the same episodes
 alone (path ``student``, the run's own settings): the teacher against the student on the same episodes.
@@ -49,6 +52,7 @@ PATHS = {
     "jacobian_target_direct": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0]"],
     "jacobian_target_direct_argmin": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, "
                                       "switch_ratio=1.0]"],
+    "straight": [],
 }  # fmt: skip
 TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
 

@@ -187,6 +187,34 @@ def test_the_recipe_refuses_a_validation_object_that_has_grasps(tmp_path):
     assert dataclasses.replace(cfg, validation=dataclasses.replace(cfg.validation, objects=())).validation.objects == ()
 
 
+def test_a_straight_teacher_collects_on_objects_without_stored_grasps_and_never_on_the_validation_split(tmp_path):
+    """`grasps: straight` makes its grasps at each start, so the run's objects are the whole set but the validation
+    split's, not only those a store holds grasps of; an episode on one of them is labelled."""
+    from crossgrasp.demos.store import GraspStore
+    from crossgrasp.objects import load_object_set
+
+    cfg = _config(tmp_path, "hands=[shadow]", "object_limit=null", "validation.objects=[blob_001, blob_003]",
+                  "teacher=[close_keypoints=0.005, servo=keypoints, grasps=straight]")  # fmt: skip
+    run = DistillRun(cfg)
+    h = run.hands["shadow"]
+    names = list(h.env.base_env.objects.names)
+    have = {n for n, g in GraspStore("data/grasps", "shadow").scan().items() if len(g)}
+    full = load_object_set("train").names
+    assert names == [n for n in full if n not in ("blob_001", "blob_003")]
+    assert any(n not in have for n in names)  # objects no store holds grasps of
+    seed = next(s for s in range(200) if _object_of(h.env, s) not in have)
+    rows, info = collect_episode(h.env, h.teacher, run.student, h.store, seed=seed, teacher_share=1.0,
+                                 rng=np.random.default_rng(0), teacher_in="adapter")  # fmt: skip
+    assert info["object"] not in have and len(rows) > 0 and torch.isfinite(rows["action"]).all()
+    h.env.close()
+
+
+def _object_of(env, seed: int) -> str:
+    env.set_seed(seed)
+    env.reset()
+    return env.base_env.object_name
+
+
 def test_a_held_out_hand_is_validated_zero_shot_and_never_trained_on(tmp_path):
     cfg = _config(tmp_path, "hands=[shadow]", "held_out=[allegro]", "rounds.rounds=1")
     result = distill(cfg)

@@ -491,3 +491,102 @@ def test_through_an_adapter_at_the_joint_targets_the_servo_teacher_lifts():
     finally:
         env.close()
     assert bool(td["next", "stopped"]) and bool(td["next", "success"])
+
+
+def test_straight_grasps_keep_the_starts_orientation_and_stop_where_the_palm_meets_the_object():
+    """`grasps: straight`: per roll, the start's orientation turned about the palm normal by it, the palm centre on the
+    line from the start's palm centre to the object's centre (moved `straight_shift` along the hand's x), advanced
+    to the first place where the palm's surface is within `straight_touch` of the object."""
+    from crossgrasp.demos.teacher import _angle
+
+    spec, env = _env(*CASES[0])
+    cfg = TeacherConfig(grasps="straight", straight_rolls=(0.0, 0.4))
+    teacher = GraspTeacher(spec, cfg)
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        i = teacher.reset(None, state, env.object_query)
+        query = env.object_query
+    finally:
+        env.close()
+    poses, q, _, q_open = teacher.grasps
+    assert i == 0 and len(poses) == 2  # the unrolled grasp first: the roll counts `roll_penalty` more steps
+    H0 = teacher.hand_pose(state)
+    p0 = teacher._palm(H0)
+    u = state.object_pose[:3, 3] - p0
+    u /= np.linalg.norm(u)
+    palm = teacher.kin.surface_component.numpy() == 0
+    rest = teacher.kin.rest_pose().double().numpy()
+    for k, roll in enumerate(cfg.straight_rolls):
+        G = teacher.grasp_pose(state, k)
+        assert _angle(H0[:3, :3].T @ G[:3, :3]) == pytest.approx(abs(roll), abs=1e-6)
+        assert np.allclose(G[:3, :3] @ [0, 0, 1], H0[:3, :3] @ [0, 0, 1], atol=1e-9)  # the same palm normal
+        way = teacher._palm(G) - cfg.straight_shift * G[:3, 0] - p0
+        assert np.linalg.norm(np.cross(way, u)) < 1e-9 and way @ u > 0.05  # advanced along the line toward the object
+
+        def gap(T, k=k):  # least distance of the palm's surface (at rest) to the object, hand pose T
+            with torch.no_grad():
+                pts = teacher.kin.surface_points(torch.as_tensor(rest[None]))[0].numpy()[palm]
+            world = pts @ T[:3, :3].T + T[:3, 3]
+            return query.signed_distance((world - state.object_pose[:3, 3]) @ state.object_pose[:3, :3]).min()
+
+        back = G.copy()
+        back[:3, 3] -= 0.002 * u
+        assert gap(G) <= cfg.straight_touch < gap(back)
+        assert np.allclose(q_open[k], np.clip(rest, teacher.lower, teacher.upper))
+        closing = (q[k] - q_open[k]) * teacher.closing
+        assert (closing >= -1e-12).all() and closing.max() > 0.1  # closed from rest along the closing directions
+
+
+def test_a_straight_teacher_goes_straight_in_and_lifts_through_the_adapter():
+    """The straight teacher from the env's start: its labels carry no turn and head along the palm normal, and through
+    the adapter at the joint targets (the student's path) it lifts the smoke cylinder."""
+    from torchrl.envs import TransformedEnv
+
+    from crossgrasp.transforms import grasp_transforms
+
+    spec, base = _env(*CASES[0])
+    chain = grasp_transforms(spec, num_surface_points=500, adapter_joints="target", drop_intermediates=True)
+    env = TransformedEnv(base, chain)
+    cfg = TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005, grasps="straight",
+                        funnel=1.0, swing_clearance=0.0, switch_ratio=1.0)  # fmt: skip
+    teacher = GraspTeacher(spec, cfg, adapter=chain[-2].adapter)
+    K = spec.num_fingers
+    try:
+        env.set_seed(1)
+        td = env.reset()
+        teacher.reset(None, TeacherState.from_env(base), base.object_query, base.lookahead_stop)
+        normal = teacher.hand_pose(TeacherState.from_env(base))[:3, 2]
+        phases, moves = [], []
+        for _ in range(200):
+            a = teacher.act(TeacherState.from_env(base))
+            phases.append(a.phase)
+            _, dp, dr, _ = ActionLayout.split_policy(a.policy_action, K)
+            if a.phase in ("reach", "approach"):
+                moves.append((dp, dr))
+            td.set("action", torch.as_tensor(a.policy_action, dtype=torch.float32))
+            td = env.step(td)
+            if bool(td["next", "done"]):
+                break
+            td = td["next"]
+    finally:
+        env.close()
+    assert bool(td["next", "stopped"]) and bool(td["next", "success"]), phases
+    # hardly turns: corrections of an object that moved, well under the rotation bound
+    assert len(moves) > 10 and max(np.abs(dr).max() for _, dr in moves) < 0.05 * ACTION_LAYOUT.max_rotation
+    cos = [dp @ normal / np.linalg.norm(dp) for dp, _ in moves if np.linalg.norm(dp) > 1e-6]
+    assert np.median(cos) > 0.9
+
+
+def test_straight_grasps_need_the_objects_mesh_and_a_roll():
+    spec, env = _env(*CASES[0])
+    try:
+        env.set_seed(0)
+        env.reset()
+        with pytest.raises(ValueError, match="need the object's mesh"):
+            GraspTeacher(spec, TeacherConfig(grasps="straight")).reset(None, TeacherState.from_env(env))
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="straight_rolls"):
+        TeacherConfig(grasps="both", straight_rolls=())

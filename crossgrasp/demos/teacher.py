@@ -194,30 +194,85 @@ class GraspTeacher:
         self.progress = (-1, np.inf, 0)  # (grasp, the hand's least distance to it, steps since)
 
     def reset(self, grasps, state: TeacherState, query=None, probe: Callable[[np.ndarray], bool] | None = None) -> int:
-        """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints)); returns the
-        chosen grasp's index. `query`: the object's `MeshQuery` (object frame), for pre-grasps that clear it.
-        `probe`: with `lookahead`, called with the stop's env action before each stop: whether that stop would lift
+        """A new episode on an object with these stored grasps (`ObjectGrasps`, or (hand poses, joints); None with
+        `grasps` "straight"); returns the chosen grasp's index. `query`: the object's `MeshQuery` (object frame), for
+        pre-grasps that clear it (and needed for straight grasps, `TeacherConfig.grasps`). `probe`: with
+        `lookahead`, called with the stop's env action before each stop: whether that stop would lift
         (`GraspEnv.lookahead_stop`)."""
-        poses, q = (grasps.hand_pose, grasps.q) if hasattr(grasps, "hand_pose") else grasps
-        rise = getattr(grasps, "rise", None)
+        cfg = self.cfg
+        C = self.spec.dof
+        if cfg.grasps == "straight" or grasps is None:
+            poses, q, rise, robust = np.zeros((0, 4, 4)), np.zeros((0, C)), None, None
+        else:
+            poses, q = (grasps.hand_pose, grasps.q) if hasattr(grasps, "hand_pose") else grasps
+            rise, robust = getattr(grasps, "rise", None), getattr(grasps, "robustness", None)
         poses, q = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4), np.asarray(q, dtype=np.float64)
-        if len(q) == 0:
+        q = np.clip(q.reshape(len(poses), C), self.lower, self.upper)
+        if len(q) == 0 and cfg.grasps != "straight":
             raise ValueError("GraspTeacher.reset: the object has no stored grasps to reach")
-        q = np.clip(q.reshape(len(poses), -1), self.lower, self.upper)
+        q_open, self.backoff = self._approach_poses(poses, q, query)
+        short = 0.0 if rise is None else np.clip(cfg.rise_reference - np.asarray(rise, np.float64), 0.0, None)
+        penalty = cfg.rise_weight * short / 0.01 * np.ones(len(q))  # steps per cm the lift test fell short
+        if robust is not None:  # steps per share of the perturbed lift tests failed
+            penalty = penalty + cfg.robust_weight * (1.0 - robust)
+        if cfg.grasps != "stored":
+            s_poses, s_q, s_open, s_penalty = self.straight_grasps(state, query)
+            poses, q, q_open = (
+                np.concatenate([s_poses, poses]),
+                np.concatenate([s_q, q]),
+                np.concatenate([s_open, q_open]),
+            )
+            self.backoff = np.concatenate([np.full(len(s_q), cfg.pregrasp_distance), self.backoff])
+            penalty = np.concatenate([s_penalty, penalty + cfg.stored_penalty])
+            if len(q) == 0:
+                raise ValueError(
+                    "GraspTeacher.reset: no straight grasp: the palm advanced from the start toward the object's "
+                    "centre never came within straight_touch of it (is the object's mesh the one in the env?)"
+                )
         with torch.no_grad():
             points = self.kin.surface_points(torch.as_tensor(q)).numpy()  # (N, P, 3), hand frame
-        q_open, self.backoff = self._approach_poses(poses, q, query)
-        self.grasps = (poses, q, points, q_open)
-        short = 0.0 if rise is None else np.clip(self.cfg.rise_reference - np.asarray(rise, np.float64), 0.0, None)
-        self.penalty = self.cfg.rise_weight * short / 0.01 * np.ones(len(q))  # steps per cm the lift test fell short
-        robust = getattr(grasps, "robustness", None)
-        if robust is not None:  # steps per share of the perturbed lift tests failed
-            self.penalty = self.penalty + self.cfg.robust_weight * (1.0 - robust)
+        self.grasps, self.penalty = (poses, q, points, q_open), penalty
         self.probe, self.query = probe, query
         self._reset_memory()
         self.index = -1
         self.index = self.select(state)
         return self.index
+
+    def straight_grasps(self, state: TeacherState, query) -> tuple[np.ndarray, ...]:
+        """The straight grasps from `state` (`TeacherConfig.grasps`): hand poses in the object's frame (M, 4, 4),
+        their joints and open joints (M, C), and their extra cost in steps (M,); M <= len(straight_rolls) (a roll
+        whose palm never reaches the object within 30 cm is left out)."""
+        if query is None:
+            raise ValueError("GraspTeacher: straight grasps need the object's mesh (reset(..., query=MeshQuery))")
+        cfg = self.cfg
+        with torch.no_grad():
+            rest = np.clip(self.kin.rest_pose().double().numpy(), self.lower, self.upper)
+            palm_points = self.kin.surface_points(torch.as_tensor(rest[None])).numpy()[0]
+        palm_points = palm_points[self.kin.surface_component.cpu().numpy() == 0]
+        q_close = np.clip(rest + cfg.straight_close * self.closing * (self.upper - self.lower), self.lower, self.upper)
+        T_obj = state.object_pose
+        H0 = self.hand_pose(state)
+        p0 = self._palm(H0)
+        u = T_obj[:3, 3] - p0
+        u /= max(np.linalg.norm(u), 1e-12)
+        steps = np.arange(0.0, 0.30, 0.002)
+        poses, penalty = [], []
+        for k, roll in enumerate(cfg.straight_rolls):
+            R = rotvec_to_matrix(H0[:3, 2] * roll) @ H0[:3, :3]
+            origin = p0 - R @ self.palm + cfg.straight_shift * R[:, 0]
+            world = (palm_points @ R.T + origin)[None] + steps[:, None, None] * u  # (S, P, 3)
+            local = (world - T_obj[:3, 3]) @ T_obj[:3, :3]
+            d = query.signed_distance(local.reshape(-1, 3)).reshape(len(steps), -1).min(1)
+            hit = np.flatnonzero(d <= cfg.straight_touch)
+            if len(hit) == 0:
+                continue
+            G = np.eye(4)
+            G[:3, :3], G[:3, 3] = R, origin + steps[hit[0]] * u
+            poses.append(np.linalg.inv(T_obj) @ G)
+            penalty.append(0.0 if k == 0 else cfg.roll_penalty)
+        M = len(poses)
+        return (np.asarray(poses).reshape(M, 4, 4), np.repeat(q_close[None], M, 0), np.repeat(rest[None], M, 0),
+                np.asarray(penalty, dtype=np.float64))  # fmt: skip
 
     def _approach_poses(self, poses: np.ndarray, q: np.ndarray, query) -> tuple[np.ndarray, np.ndarray]:
         """Each grasp's open hand for the approach (N, C) and its pre-grasp distance (N,).
@@ -230,7 +285,7 @@ class GraspTeacher:
         cfg = self.cfg
         amounts = np.asarray(cfg.open_amounts, dtype=np.float64)
         opens = np.clip(q[:, None] - amounts[None, :, None] * self.closing, self.lower, self.upper)  # (N, A, C)
-        if query is None:
+        if query is None or len(poses) == 0:
             return opens[:, 0], np.full(len(poses), cfg.pregrasp_distance)
         N, A, C = opens.shape
         with torch.no_grad():

@@ -100,6 +100,16 @@ class TeacherConfig:
             ``robustness`` meta, `crossgrasp synth --robustness`) counts `robust_weight` x f more steps (0: off).
         table_clearance: a grasp is reachable if its hand's surface points stay above z = -table_clearance.
         margin: the share of each per-step bound the teacher uses.
+        grasps: which grasps the teacher reaches for: the object's "stored" ones, "straight" ones made at `reset`
+            from the episode's start, or "both" (the straight ones first, the stored ones once every straight one has
+            failed: each stored one counts `stored_penalty` more steps). A straight grasp keeps the start's
+            orientation (rolled about the palm normal by one of `straight_rolls`, each roll but the first counting
+            `roll_penalty` more steps), its palm centre on the line from the start's palm centre to the object's
+            centre, moved `straight_shift` along the hand's x (the fingers' way; < 0: the object sits nearer the
+            fingers) and advanced until the palm's surface comes within `straight_touch` of the object, the joints
+            `straight_close` of each range from rest along the closing directions (the env's stop closes the rest
+            of the way); the approach opens them to rest. A student sees what such a grasp is (straight on, no
+            turn), where it cannot see which stored grasp a teacher chose (RESULTS.md "Issue 22, fourth session").
         label_joints: where the label's key point displacements are taken: at the "measured" joints (a student whose
             adapter stands at the measured joints, `keys.QPOS`) or at the joint "target"s (an adapter taken at
             `keys.JOINT_TARGET`: there the label is the exact image of the joint change the env adds to its targets).
@@ -159,6 +169,13 @@ class TeacherConfig:
     robust_weight: float = setting(0.0, ge=0)
     table_clearance: float = setting(0.005, ge=0)
     margin: float = setting(1.0, gt=0, le=1)
+    grasps: str = setting("stored", choices=("stored", "straight", "both"))
+    straight_rolls: tuple[float, ...] = (0.0, 0.4, -0.4)
+    straight_shift: float = -0.04
+    straight_touch: float = setting(0.004, ge=0)
+    straight_close: float = setting(0.3, ge=0, le=1)
+    roll_penalty: float = setting(5.0, ge=0)
+    stored_penalty: float = setting(1000.0, ge=0)
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.stop_moves if m not in STOP_MOVES]
@@ -169,6 +186,8 @@ class TeacherConfig:
                 "servo: keypoints needs close_keypoints > 0 (e.g. 0.005): stepping in key point space, the joint "
                 "targets never land exactly on the grasp's"
             )
+        if self.grasps != "stored" and not self.straight_rolls:
+            raise ValueError(f"grasps: {self.grasps} needs at least one of straight_rolls (e.g. [0.0])")
 
 
 HAND_SETTINGS: dict[str, dict] = {}

@@ -407,7 +407,8 @@ def collect_episode(
     hand = base.spec.name
     env.set_seed(int(seed))
     td = env.reset()
-    teacher.reset(store.load(base.object_name), TeacherState.from_env(env), base.object_query, base.lookahead_stop)
+    grasps = None if teacher.cfg.grasps == "straight" else store.load(base.object_name)  # straight: made at the start
+    teacher.reset(grasps, TeacherState.from_env(env), base.object_query, base.lookahead_stop)
     rows, by_teacher = [], 0
     obs_keys = student[hand].in_keys
     while True:
@@ -503,6 +504,7 @@ class DistillRun:
         for name in config.hands:
             spec = load_hand(name)
             store = GraspStore(config.store, spec.name)
+            labels_at = f"label_joints={config.observation.adapter_joints}"  # where the student's adapter stands
             have = {n for n, g in store.scan().items() if len(g)}
             leaked = sorted(have & set(val))
             if leaked:
@@ -510,21 +512,24 @@ class DistillRun:
                     f"validation.objects: {leaked[:5]} have grasps of {spec.name} in {store.folder}; the validation "
                     "split must hold objects no teacher episode or demonstration used"
                 )
-            names = [n for n in full.names if n in have]
+            tcfg = teacher_config(spec.name, [*config.teacher, labels_at])
+            if tcfg.grasps == "straight":  # straight grasps need no store: every object but the validation split's
+                names = [n for n in full.names if n not in set(val)]
+            else:
+                names = [n for n in full.names if n in have]
             if config.object_limit is not None:
                 names = names[: config.object_limit]
             if not names:
-                raise ValueError(f"no object of set {config.objects!r} has grasps of {spec.name} in {store.folder}")
+                raise ValueError(
+                    f"no object of set {config.objects!r} has grasps of {spec.name} in {store.folder} (or, with "
+                    "the teacher's straight grasps, none is left outside the validation split)"
+                )
             adapter = self._adapter(spec)
             env = make_grasp_env(
                 spec, config.observation, full.subset(names), config.seed, adapter=adapter, env=config.env,
                 sim=config.sim,
             )  # fmt: skip
-            # the labels are taken where the student's adapter stands
-            labels_at = f"label_joints={config.observation.adapter_joints}"
-            teacher = GraspTeacher(  # `servo: keypoints` steps through the student's adapter
-                spec, teacher_config(spec.name, [*config.teacher, labels_at]), adapter=_adapter_of(env)
-            )
+            teacher = GraspTeacher(spec, tcfg, adapter=_adapter_of(env))  # `servo: keypoints`: the student's adapter
             self.hands[spec.name] = _Hand(spec, store, env, teacher, val_env(spec, adapter))
         self.held_out: dict[str, _Hand] = {}
         for name in config.held_out:

@@ -36,7 +36,7 @@ rounds:
   teacher_in: adapter      # the teacher's requests through the adapter: the path a student that copies it takes
   processes: 2             # collection workers (the 2-core box: one per core)
   clone_threads: 2         # the cloning updates on both cores (the workers wait meanwhile)
-teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, switch_ratio=1.0]
+teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, switch_ratio=1.0, grasps=straight]
                        # the teacher steps in key point space through the student's adapter and labels its own
                        # requests; closed when the key points are within 5 mm of the grasp's. The rest makes its
                        # labels a function of the state a student can follow (RESULTS.md "Issue 22, third session"):
