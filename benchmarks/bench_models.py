@@ -21,14 +21,16 @@ Configurations: the default `ModelConfig()` and the alternatives measured to cho
 
 `--sac-paths` (issue 22) instead times the training loop's SAC update (`crossgrasp.training.loop.sac_update`'s
 steps: `ImmediateReachSACLoss` with the reach head, backward, the two Adams and the temperature's SGD of
-`make_optimizers`, `SoftUpdate`; default `ModelConfig()`, batch 32, n = 512, one thread) along three paths, in one
+`make_optimizers`, `SoftUpdate`; default `ModelConfig()`, batch 32, n = 512, one thread) along four paths, in one
 process on the same batch, interleaved (each repeat runs every path once, in turn) so that a load that comes and goes
 weighs on all of them alike; the medians and their ratios to "before":
 
 - `before`: today's update until issue 22, `ImmediateReachSACLoss(reuse_critic_embeddings=False)` (SACLoss's own
   actor loss: each critic encodes s a second time for Q(s, a ~ pi));
 - `reuse`: the default since, the same losses and gradients, each critic's embeddings of s computed once;
-- `shared`: `sac.ibs_encoder: shared` (`SharedEncoderSACLoss`: one IBS encoder, the actor's, for all networks).
+- `shared`: `sac.ibs_encoder: shared` (`SharedEncoderSACLoss`: one IBS encoder, the actor's, for all networks);
+- `trunk`: `sac.ibs_encoder: trunk` (the actor's whole trunk, IBS encoder and transformer, shared; the critics are
+  `TokenCritic` heads over its tokens with the action).
 
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_models.py          # a table of every configuration
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_models.py --json   # one JSON object (benchmarks/results/models.json)
@@ -172,7 +174,7 @@ def training(cfg: ModelConfig, batch: int, n: int, repeats: int, threads: int, v
         torch.set_num_threads(previous)
 
 
-SAC_PATHS = ("before", "reuse", "shared")
+SAC_PATHS = ("before", "reuse", "shared", "trunk")
 
 
 def _sac_update(path: str, batch: TensorDict):
@@ -181,7 +183,7 @@ def _sac_update(path: str, batch: TensorDict):
     from crossgrasp.training.config import SACSettings, TrainConfig
 
     torch.manual_seed(0)
-    encoder = "shared" if path == "shared" else "own"
+    encoder = path if path in ("shared", "trunk") else "own"
     config = TrainConfig(hand=HAND, sac=SACSettings(ibs_encoder=encoder))
     spec = load_hand(HAND)
     actor = make_actor(spec, config.model)

@@ -55,5 +55,6 @@ REACH_VALUE = "reach_value"  # (1,) the one-step reaching part of Q(s, a), besid
 # written inside a SAC update (crossgrasp.training.loss): an IBS encoder's embeddings of an observation
 IBS_LOCAL = "ibs_local"  # (K+1, d_model) one embedding per hand component (the local PointNets)
 IBS_GLOBAL = "ibs_global"  # (d_model,) the global PointNet's embedding
+TRUNK_TOKENS = "trunk_tokens"  # (2K + 2, d_model) the actor's tokens after its transformer (sac.ibs_encoder: trunk)
 CRITIC_IBS_EMBEDDINGS = "critic_ibs_embeddings"  # (num critics, ...) {IBS_LOCAL, IBS_GLOBAL} of each critic's own
 # encoder, detached: what ImmediateReachSACLoss's critic loss keeps for its actor loss (inside one forward only)

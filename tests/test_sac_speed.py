@@ -92,19 +92,22 @@ def test_a_stale_critic_would_change_the_actor_loss():
     assert not torch.allclose(first["loss_actor"], second["loss_actor"])
 
 
-def _shared_loss(lr: float = 3e-3, alpha_init: float = 1.0):
+def _shared_loss(lr: float = 3e-3, alpha_init: float = 1.0, kind: str = "shared"):
     torch.manual_seed(0)
     actor = make_actor(HAND, CFG)
-    critic = make_critic(HAND, CFG, reach_head=True, ibs_encoder="shared")
-    encoder, head = actor_stages(actor)
-    loss = SharedEncoderSACLoss(head, critic, encoder_network=encoder, alpha_init=alpha_init, **_kwargs())
-    config = TrainConfig(model=CFG, sac=SACSettings(ibs_encoder="shared", lr_actor=lr, lr_critic=lr))
+    critic = make_critic(HAND, CFG, reach_head=True, ibs_encoder=kind)
+    encoder, head = actor_stages(actor, kind)
+    loss = SharedEncoderSACLoss(
+        head, critic, encoder_network=encoder, alpha_init=alpha_init, target_encoder=kind == "shared", **_kwargs()
+    )
+    config = TrainConfig(model=CFG, sac=SACSettings(ibs_encoder=kind, lr_actor=lr, lr_critic=lr))
     optim = make_optimizers(config, loss, type("BC", (), {"actor": actor})())
     return actor, loss, optim
 
 
-def test_the_shared_encoder_is_trained_by_the_critic_loss_and_not_by_the_actor_loss():
-    actor, loss, optim = _shared_loss()
+@pytest.mark.parametrize("kind", ["shared", "trunk"])
+def test_the_shared_encoder_is_trained_by_the_critic_loss_and_not_by_the_actor_loss(kind):
+    actor, loss, optim = _shared_loss(kind=kind)
     encoder = [p for p in loss.encoder_network_params.values(True, True) if p.requires_grad]
     assert encoder and all(any(p is q for q in actor.parameters()) for p in encoder)  # the actor's own weights
     in_actor_optim = {id(p) for g in optim["actor"].param_groups for p in g["params"]}
@@ -126,10 +129,11 @@ def test_the_shared_encoder_is_trained_by_the_critic_loss_and_not_by_the_actor_l
         )
 
 
-def test_a_few_shared_encoder_updates_on_a_fixed_batch_lower_the_critic_loss():
-    _, loss, optim = _shared_loss(alpha_init=1e-3)  # a small temperature: TD targets of the rewards' size
+@pytest.mark.parametrize("kind", ["shared", "trunk"])
+def test_a_few_shared_encoder_updates_on_a_fixed_batch_lower_the_critic_loss(kind):
+    _, loss, optim = _shared_loss(alpha_init=1e-3, kind=kind)  # a small temperature: TD targets of the rewards' size
     updater = SoftUpdate(loss, tau=0.05)
-    target = loss.target_encoder_network_params.clone()
+    target = loss.target_encoder_network_params.clone() if kind == "shared" else None
     batch, first = _batch(), None
     for step in range(25):
         torch.manual_seed(step)
@@ -142,15 +146,22 @@ def test_a_few_shared_encoder_updates_on_a_fixed_batch_lower_the_critic_loss():
         updater.step()
         first = float(out["loss_qvalue"].detach()) if first is None else first
     assert float(out["loss_qvalue"].detach()) < 0.5 * first
-    now = loss.target_encoder_network_params
-    trained = [k for k, p in loss.encoder_network_params.items(True, True) if p.requires_grad]  # not the buffer
-    assert trained and all(not torch.equal(target.get(k), now.get(k)) for k in trained), (
-        "the target encoder stood still"
-    )
-    # a checkpoint's loss state (encoder, its target, actor, critics) goes back into a fresh loss
-    _, fresh, _ = _shared_loss()
-    fresh.load_state_dict(loss.state_dict())
-    torch.testing.assert_close(fresh.target_encoder_network_params.to_dict(), now.to_dict())
+    _, fresh, _ = _shared_loss(kind=kind)
+    fresh.load_state_dict(loss.state_dict())  # a checkpoint's loss state goes back into a fresh loss
+    torch.testing.assert_close(fresh.encoder_network_params.to_dict(), loss.encoder_network_params.to_dict())
+    if kind == "shared":
+        now = loss.target_encoder_network_params
+        trained = [k for k, p in loss.encoder_network_params.items(True, True) if p.requires_grad]  # not the buffer
+        assert trained and all(not torch.equal(target.get(k), now.get(k)) for k in trained), (
+            "the target encoder stood still"
+        )
+        torch.testing.assert_close(fresh.target_encoder_network_params.to_dict(), now.to_dict())
+    else:  # no target trunk: the target critics read the trunk's own tokens of s', encoded once
+        assert not any("target_encoder" in k for k in loss.state_dict())
+        calls = []
+        loss.encoder_network.register_forward_hook(lambda *a: calls.append(1))
+        loss(batch.clone())
+        assert len(calls) == 2  # s (with gradients) and s' (without)
     # the critic warm-up calls the critic loss alone: it encodes the batch itself
     value, _ = loss.qvalue_v2_loss(batch.clone())
     assert torch.isfinite(value)
@@ -163,6 +174,10 @@ def test_bad_ibs_encoder_settings_are_refused_naming_the_valid_values():
         load_train_config("train/smoke", ["sac.ibs_encoder=shared", "sac.bootstrap_reach=true"])
     with pytest.raises((ConfigError, ValueError), match=r"transformer"):
         load_train_config("train/smoke", ["sac.ibs_encoder=shared", "model.variant=concat"])
-    with pytest.raises(ValueError, match=r"\('own', 'shared'\)"):
+    with pytest.raises((ConfigError, ValueError), match=r"trunk needs model.variant: transformer"):
+        load_train_config("train/smoke", ["sac.ibs_encoder=trunk", "model.variant=single"])
+    with pytest.raises(ValueError, match=r"\('own', 'shared', 'trunk'\)"):
         make_critic(HAND, CFG, ibs_encoder="both")
+    with pytest.raises(ValueError, match="stage must be 'shared' or 'trunk'"):
+        actor_stages(make_actor(HAND, CFG), "own")
     assert load_train_config("train/cpu").sac.ibs_encoder == "own"  # existing recipes keep the paper's layout

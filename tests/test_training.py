@@ -551,3 +551,23 @@ def test_teacher_rollouts_seed_the_demo_buffer_beside_a_target_observation(tmp_p
     K = run.spec.num_fingers
     assert batch["action"].shape[-1] == 6 * K + 7 and "env_action" not in batch
     assert float(batch["action"][:, : 6 * K].abs().max()) <= 0.005 + 1e-6  # key point requests, in their bound
+
+
+@pytest.mark.parametrize("kind", ["shared", "trunk"])
+def test_the_shared_layouts_train_resume_and_write_a_policy_file_of_the_acting_actor(tmp_path, kind):
+    """`sac.ibs_encoder: shared / trunk` through the training loop: finite losses, a resume goes on (one of the other
+    layout is refused), and the acting actor's weights are the paper's layout (a student's policy file fits it)."""
+    first = build_run(_cfg(tmp_path, *QUICK, f"sac.ibs_encoder={kind}"))
+    result = train(first)
+    assert all(torch.isfinite(torch.tensor(result[k])) for k in ("loss_actor", "loss_qvalue", "loss_alpha"))
+    own = build_run(_cfg(tmp_path / "own", *QUICK))
+    assert set(first.actor.state_dict()) == set(own.actor.state_dict())
+    again = build_run(_cfg(tmp_path, *QUICK, f"sac.ibs_encoder={kind}", "collector.total_frames=48"))
+    train(again, resume=True)
+    assert again.state.counters["frames"] == 48
+    with pytest.raises(Exception, match="ibs_encoder"):  # a checkpoint of another layout is refused
+        train(build_run(_cfg(tmp_path, *QUICK, "collector.total_frames=64")), resume=True)
+    own.actor.load_state_dict(again.actor.state_dict())  # strict: the trained weights fit the paper's actor
+    td = own.env.reset()
+    with torch.no_grad():
+        torch.testing.assert_close(own.actor(td.clone())["loc"], again.actor(td.clone())["loc"])

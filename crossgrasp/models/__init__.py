@@ -18,7 +18,7 @@ Example:
 from __future__ import annotations
 
 from crossgrasp.models.config import VARIANTS, ModelConfig
-from crossgrasp.models.critic import CrossHandCritic, EmbeddingCritic
+from crossgrasp.models.critic import CrossHandCritic, EmbeddingCritic, TokenCritic
 from crossgrasp.models.factory import (
     IBS_ENCODERS,
     ReachSplitCritic,
@@ -50,6 +50,7 @@ __all__ = [
     "ReachSplitCritic",
     "SingleCritic",
     "SinglePolicy",
+    "TokenCritic",
     "TokenEmbedder",
     "TransformerEncoder",
     "actor_stages",

@@ -24,7 +24,7 @@ from crossgrasp.models.config import ModelConfig
 from crossgrasp.models.pointnet import infer_num_fingers
 from crossgrasp.models.policy import TokenEmbedder, TransformerEncoder, _default_config, ibs_embeddings, mlp
 
-__all__ = ["CrossHandCritic", "EmbeddingCritic", "check_action", "normalise_action"]
+__all__ = ["CrossHandCritic", "EmbeddingCritic", "TokenCritic", "check_action", "normalise_action"]
 
 
 def check_action(action: torch.Tensor, expected: int, what: str) -> None:
@@ -127,3 +127,44 @@ class EmbeddingCritic(CrossHandCritic):
 
     def encode(self, s_key: torch.Tensor, ibs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         raise RuntimeError("an EmbeddingCritic has no IBS encoder: it reads the actor's (CrossHandPolicy.encode)")
+
+
+class TokenCritic(nn.Module):
+    """Q from the actor's trunk: the tokens after its transformer (`CrossHandPolicy.trunk`) and the action.
+
+    The shared-trunk layout (`SACSettings.ibs_encoder: trunk`; not the paper's, whose critics are transformers of their
+    own): the action enters after the trunk, so one trunk pass per observation serves the actor and both critics.
+    Per token, an MLP over [the token, its finger's 6 action numbers (zeros for the IBS tokens), dp, dr, stop] (all
+    divided by their bounds), then a max- and a mean-pool over the tokens and an MLP give Q. No parameter shape
+    depends on K. Inputs: s_key (..., 6(K+1)) (for K), tokens (..., 2K + 2, d), action (..., 6K + 7).
+
+    Example:
+        >>> from crossgrasp.models.config import ModelConfig
+        >>> q = TokenCritic(ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
+        >>> q(torch.zeros(4, 30), torch.zeros(4, 10, 32), torch.zeros(4, 31)).shape
+        torch.Size([4, 1])
+    """
+
+    def __init__(self, config: ModelConfig | None = None, outputs: int = 1) -> None:
+        super().__init__()
+        cfg = self.config = _default_config(config)
+        d, h = cfg.d_model, cfg.head_hidden
+        self.outputs = outputs
+        self.token_mlp = mlp(d + 6 + 7, (h,), h)
+        self.head = mlp(2 * h, (h,), outputs)
+
+    def forward(self, s_key: torch.Tensor, tokens: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        K = infer_num_fingers(s_key, self.config.max_fingers)
+        check_action(action, 6 * K + 7, f"6K + 7 for K = {K}: finger displacements, dp, dr, stop")
+        batch = s_key.shape[:-1]
+        tokens = tokens.reshape(-1, *tokens.shape[-2:])
+        B, T, _ = tokens.shape
+        if T != 2 * K + 2:
+            raise ValueError(f"tokens must be (..., 2K + 2 = {2 * K + 2}, d) for K = {K}, got {tuple(tokens.shape)}")
+        a = normalise_action(action.reshape(-1, action.shape[-1]), K, self.config)
+        per_token = torch.zeros(B, T, 6, dtype=a.dtype, device=a.device)
+        per_token[:, :K] = a[:, : 6 * K].reshape(B, K, 6)  # the finger key point tokens come first
+        x = torch.cat([tokens, per_token, a[:, None, 6 * K :].expand(B, T, 7)], dim=-1)
+        h = torch.relu(self.token_mlp(x))
+        q = self.head(torch.cat([h.amax(dim=1), h.mean(dim=1)], dim=-1))
+        return q.reshape(*batch, self.outputs)

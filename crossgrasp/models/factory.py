@@ -56,7 +56,7 @@ __all__ = [
 
 
 #: where a critic's IBS embeddings come from: its "own" IBS encoder, or the actor's ("shared")
-IBS_ENCODERS = ("own", "shared")
+IBS_ENCODERS = ("own", "shared", "trunk")
 
 
 def _spec(hand: str | HandSpec) -> HandSpec:
@@ -184,10 +184,40 @@ def critic_stages(critic: ValueOperator) -> tuple[TensorDictModule, TensorDictMo
     return encoder, rest
 
 
-def actor_stages(actor: ProbabilisticActor) -> tuple[TensorDictModule, ProbabilisticActor]:
-    """A transformer actor from `make_actor` as its IBS encoder (s_key, ibs -> `keys.IBS_LOCAL`, `keys.IBS_GLOBAL`)
-    and an actor over the rest of its network that reads those embeddings: the shared-encoder layout
-    (`crossgrasp.training.loss.SharedEncoderSACLoss`). Both hold `actor`'s modules, not copies.
+class _Trunk(nn.Module):
+    """A `CrossHandPolicy`'s trunk as a stage of its own: (s_key, ibs) -> its tokens after the transformer. It holds
+    the policy's IBS encoder, token embedder and transformer (not its heads), so that its parameters are the trunk's
+    alone."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.embed, self.encoder, self.max_fingers = net.embed, net.encoder, net.config.max_fingers
+
+    def forward(self, s_key: torch.Tensor, ibs: torch.Tensor) -> torch.Tensor:
+        from crossgrasp.models.policy import ibs_embeddings, trunk_tokens
+
+        return trunk_tokens(
+            self.embed, self.encoder, s_key, *ibs_embeddings(self.embed.ibs, s_key, ibs, self.max_fingers)
+        )
+
+
+class _FromTokens(nn.Module):
+    """A `CrossHandPolicy`'s heads (`from_tokens`) as a module's forward."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, s_key: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.net.from_tokens(s_key, tokens)
+
+
+def actor_stages(actor: ProbabilisticActor, stage: str = "shared") -> tuple[TensorDictModule, ProbabilisticActor]:
+    """A transformer actor from `make_actor` as a shared stage and an actor over the rest of its network that reads
+    what that stage writes: the shared layouts (`crossgrasp.training.loss.SharedEncoderSACLoss`). `stage` (an
+    `IBS_ENCODERS` value but "own"): "shared", its IBS encoder (s_key, ibs -> `keys.IBS_LOCAL`, `keys.IBS_GLOBAL`);
+    "trunk", everything before its heads (s_key, ibs -> `keys.TRUNK_TOKENS`, the tokens after the transformer).
+    Both hold `actor`'s modules, not copies.
     """
     from crossgrasp.models.policy import CrossHandPolicy
 
@@ -195,11 +225,17 @@ def actor_stages(actor: ProbabilisticActor) -> tuple[TensorDictModule, Probabili
     net = td_module.module
     if not isinstance(net, CrossHandPolicy):
         raise ValueError(
-            f"the shared IBS encoder needs the transformer actor (ModelConfig.variant 'transformer'), got {type(net).__name__}"
+            f"a shared {stage} needs the transformer actor (ModelConfig.variant 'transformer'), got {type(net).__name__}"
         )
-    emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
-    encoder = TensorDictModule(_IBSStage(net.embed.ibs, net.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
-    rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb], ["loc", "scale"])
+    if stage == "shared":
+        emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
+        encoder = TensorDictModule(_IBSStage(net.embed.ibs, net.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
+        rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb], ["loc", "scale"])
+    elif stage == "trunk":
+        encoder = TensorDictModule(_Trunk(net), [keys.S_KEY, keys.IBS], [keys.TRUNK_TOKENS])
+        rest = TensorDictModule(_FromTokens(net), [keys.S_KEY, keys.TRUNK_TOKENS], ["loc", "scale"])
+    else:
+        raise ValueError(f"actor_stages: stage must be 'shared' or 'trunk', got {stage!r}")
     high = dist.distribution_kwargs["high"]
     head = ProbabilisticActor(
         rest,
@@ -266,9 +302,10 @@ def make_critic(
     """Q(s, a) of one hand as a `ValueOperator` writing `state_action_value` (B, 1); pass it to `SACLoss` with
     `num_qvalue_nets=2` for the twin critics. `reach_head`: the network has two outputs and the operator also writes
     `reach_value` (B, 1), the one-step reaching part of Q (`ReachSplitCritic`; trained by `ImmediateReachSACLoss`).
-    `ibs_encoder` (`IBS_ENCODERS`): "own" (the critic encodes the IBS itself) or "shared" (the transformer variant
+    `ibs_encoder` (`IBS_ENCODERS`): "own" (the critic encodes the IBS itself), "shared" (the transformer variant
     only: an `EmbeddingCritic` reading `keys.IBS_LOCAL` and `keys.IBS_GLOBAL`, the actor's IBS embeddings, instead of
-    `ibs`; `crossgrasp.training.loss.SharedEncoderSACLoss` writes them).
+    `ibs`; `crossgrasp.training.loss.SharedEncoderSACLoss` writes them) or "trunk" (likewise a `TokenCritic` reading
+    `keys.TRUNK_TOKENS`, the actor's tokens after its transformer).
 
     Example:
         >>> critic = make_critic("allegro", ModelConfig(d_model=32, point_widths=(16, 32), ff_dim=64))
@@ -278,17 +315,22 @@ def make_critic(
     cfg, spec = config or ModelConfig(), _spec(hand)
     if ibs_encoder not in IBS_ENCODERS:
         raise ValueError(f"ibs_encoder must be one of {IBS_ENCODERS}, got {ibs_encoder!r}")
-    if ibs_encoder == "shared":
-        from crossgrasp.models.critic import EmbeddingCritic
+    if ibs_encoder in ("shared", "trunk"):
+        from crossgrasp.models.critic import EmbeddingCritic, TokenCritic
 
         if cfg.variant != "transformer":
             raise ValueError(
-                f"ibs_encoder 'shared' needs ModelConfig.variant 'transformer' (its actor has the IBS encoder to share), "
-                f"got {cfg.variant!r}"
+                f"ibs_encoder {ibs_encoder!r} needs ModelConfig.variant 'transformer' (its actor has the stage to "
+                f"share), got {cfg.variant!r}"
             )
         _check_fingers(spec, cfg)
-        in_keys = [keys.S_KEY, keys.IBS_LOCAL, keys.IBS_GLOBAL, "action"]
-        net = EmbeddingCritic(cfg, outputs=2 if reach_head else 1)
+        outputs = 2 if reach_head else 1
+        if ibs_encoder == "shared":
+            in_keys = [keys.S_KEY, keys.IBS_LOCAL, keys.IBS_GLOBAL, "action"]
+            net = EmbeddingCritic(cfg, outputs=outputs)
+        else:
+            in_keys = [keys.S_KEY, keys.TRUNK_TOKENS, "action"]
+            net = TokenCritic(cfg, outputs=outputs)
     else:
         in_keys = [*_obs_keys(cfg), "action"]
         net = make_critic_network(spec, cfg, outputs=2 if reach_head else 1)

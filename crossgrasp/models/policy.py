@@ -49,6 +49,7 @@ __all__ = [
     "mlp",
     "pre_tanh_scale",
     "softplus_inverse",
+    "trunk_tokens",
 ]
 
 #: token types
@@ -103,6 +104,23 @@ def ibs_embeddings(
     batch, s_key, ibs = flatten_batch(s_key, ibs)
     local, glob = encoder(ibs, infer_num_fingers(s_key, max_fingers))
     return local.reshape(*batch, *local.shape[1:]), glob.reshape(*batch, -1)
+
+
+def trunk_tokens(
+    embed: TokenEmbedder, encoder: TransformerEncoder, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor
+) -> torch.Tensor:
+    """A policy's tokens after its transformer over leading batch dims: s_key (..., 6(K+1)), the IBS embeddings
+    (..., K+1, d), (..., d) -> (..., 2K + 2, d) (`CrossHandPolicy.trunk`; the modules are passed, so that a stage
+    holding only them, not the heads, can run it)."""
+    batch = s_key.shape[:-1]
+    s_key, local, glob = (
+        s_key.reshape(-1, s_key.shape[-1]),
+        local.reshape(-1, *local.shape[-2:]),
+        glob.reshape(-1, glob.shape[-1]),
+    )
+    tokens, _ = embed.tokens(s_key, local, glob)
+    tokens = encoder(tokens)
+    return tokens.reshape(*batch, *tokens.shape[-2:])
 
 
 class _Block(nn.Module):
@@ -332,15 +350,26 @@ class CrossHandPolicy(nn.Module):
         self, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Everything after the IBS encoder: s_key (..., 6(K+1)) and `encode`'s embeddings -> loc, scale."""
+        return self.from_tokens(s_key, self.tokens_from_embeddings(s_key, local, glob))
+
+    def trunk(self, s_key: torch.Tensor, ibs: torch.Tensor) -> torch.Tensor:
+        """The network up to its heads: s_key (..., 6(K+1)), ibs (..., n, F) -> the tokens after the transformer
+        (..., 2K + 2, d). The shared-trunk layout (`crossgrasp.training.loss.SharedEncoderSACLoss` with
+        `sac.ibs_encoder: trunk`) hands them to the critics too."""
+        return trunk_tokens(self.embed, self.encoder, s_key, *self.encode(s_key, ibs))
+
+    def tokens_from_embeddings(self, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor) -> torch.Tensor:
+        """The tokens after the transformer from `encode`'s embeddings: (..., 2K + 2, d)."""
+        return trunk_tokens(self.embed, self.encoder, s_key, local, glob)
+
+    def from_tokens(self, s_key: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The heads: s_key (..., 6(K+1)) (for K) and `trunk`'s tokens (..., 2K + 2, d) -> loc, scale."""
         batch = s_key.shape[:-1]
-        s_key, local, glob = (
-            s_key.reshape(-1, s_key.shape[-1]),
-            local.reshape(-1, *local.shape[-2:]),
-            glob.reshape(-1, glob.shape[-1]),
-        )
-        tokens, K = self.embed.tokens(s_key, local, glob)
-        tokens = self.encoder(tokens)
-        B = s_key.shape[0]
+        K = infer_num_fingers(s_key, self.config.max_fingers)
+        tokens = tokens.reshape(-1, *tokens.shape[-2:])
+        if tokens.shape[-2] != 2 * K + 2:
+            raise ValueError(f"tokens must be (..., 2K + 2 = {2 * K + 2}, d) for K = {K}, got {tuple(tokens.shape)}")
+        B = tokens.shape[0]
         fingers, groups = tokens[:, :K], tokens[:, K + 1 : 2 * K + 1]  # group k sits at K + k, k = 1..K
         per_finger = self.finger_head(torch.cat([fingers, groups], dim=-1))  # (B, K, 12)
         per_finger = per_finger.reshape(B, K, 2, 6).transpose(1, 2).reshape(B, 2, 6 * K)

@@ -102,7 +102,8 @@ def make_agent(config: TrainConfig, spec: HandSpec, example):
 def make_sac_loss(config: TrainConfig, spec: HandSpec, actor, critic, *, reuse_critic_embeddings: bool = True):
     """TorchRL's `SACLoss` (twin critics, automatic entropy) and its `SoftUpdate`; by default the subclass that keeps
     the reaching reward out of the TD target (`crossgrasp.training.loss`), `sac.bootstrap_reach` for the plain one,
-    and with `sac.ibs_encoder: shared` its subclass whose critics read the actor's IBS encoder (`actor` stays the
+    and with `sac.ibs_encoder: shared` (or `trunk`) its subclass whose critics read the actor's IBS encoder (or its
+    trunk) (`actor` stays the
     acting actor; the loss scores the actor over its embeddings, `crossgrasp.models.actor_stages`).
     `reuse_critic_embeddings` False gives `ImmediateReachSACLoss`'s reference path (the update before issue 22: the
     same losses and gradients, more work; `benchmarks/bench_models.py --sac-paths` times both)."""
@@ -121,11 +122,12 @@ def make_sac_loss(config: TrainConfig, spec: HandSpec, actor, critic, *, reuse_c
     if sac.bootstrap_reach:
         loss = SACLoss(actor, critic, **kwargs)
         loss.make_value_estimator(gamma=sac.gamma)
-    elif sac.ibs_encoder == "shared":
-        encoder, head = actor_stages(actor)
+    elif sac.ibs_encoder in ("shared", "trunk"):
+        encoder, head = actor_stages(actor, sac.ibs_encoder)
         loss = SharedEncoderSACLoss(
-            head, critic, encoder_network=encoder, gamma=sac.gamma, step_penalty=config.env.step_penalty, **kwargs
-        )
+            head, critic, encoder_network=encoder, gamma=sac.gamma, step_penalty=config.env.step_penalty,
+            target_encoder=sac.ibs_encoder == "shared", **kwargs,
+        )  # fmt: skip
     else:
         loss = ImmediateReachSACLoss(
             actor, critic, gamma=sac.gamma, step_penalty=config.env.step_penalty,
@@ -147,11 +149,12 @@ def make_bc_loss(config: TrainConfig, spec: HandSpec, actor):
 
 def make_optimizers(config: TrainConfig, loss, bc_loss) -> dict[str, torch.optim.Optimizer]:
     """Adam for the actor and the critics, SGD for the temperature (SAC), and the cloning's own Adam. A shared IBS
-    encoder (`sac.ibs_encoder: shared`) is the critics' to train: it moves from the actor's Adam to theirs."""
+    encoder (`sac.ibs_encoder: shared`) or trunk (`trunk`) is the critics' to train: it moves from the actor's Adam
+    to theirs."""
     sac = config.sac
     actor = list(loss.actor_network_params.values(True, True))
     critic = list(loss.qvalue_network_params.values(True, True))
-    if sac.ibs_encoder == "shared":
+    if sac.ibs_encoder in ("shared", "trunk"):
         shared = [p for p in loss.encoder_network_params.values(True, True) if p.requires_grad]  # not its buffer
         ids = {id(p) for p in shared}
         actor, critic = [p for p in actor if id(p) not in ids], critic + shared

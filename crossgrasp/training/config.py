@@ -114,7 +114,9 @@ class SACSettings:
     )  # "own": each network (actor, twin critics) has its own IBS PointNets, the paper's layout; "shared" (not the
     # paper; SAC-AE / DrQ's): the critics read the actor's IBS encoder, which the critic loss trains and SAC's actor
     # loss reads detached (crossgrasp.training.loss.SharedEncoderSACLoss): ~3 point-encoder passes per update
-    # instead of 8. Needs the transformer variant and bootstrap_reach false; the policy file is unchanged
+    # instead of 8; "trunk": the same with the actor's whole trunk (IBS encoder and transformer) shared and small
+    # critic heads over its tokens (crossgrasp.models.TokenCritic): 3 trunk passes instead of 8 transformer passes.
+    # Needs the transformer variant and bootstrap_reach false; the policy file is unchanged
     init_policy: str | None = None  # a policy file (crossgrasp.training.policy) to start the actor from, e.g. a clone
 
 
@@ -279,10 +281,11 @@ class TrainConfig:
     log: LogSettings = dataclasses.field(default_factory=LogSettings)
 
     def __post_init__(self) -> None:
-        if self.sac.ibs_encoder == "shared" and (self.sac.bootstrap_reach or self.model.variant != "transformer"):
+        shared = self.sac.ibs_encoder
+        if shared != "own" and (self.sac.bootstrap_reach or self.model.variant != "transformer"):
             raise ValueError(
-                "sac.ibs_encoder: shared needs model.variant: transformer (the actor whose IBS encoder the critics "
-                f"share) and sac.bootstrap_reach: false (got {self.model.variant!r} and {self.sac.bootstrap_reach}); "
+                f"sac.ibs_encoder: {shared} needs model.variant: transformer (the actor whose IBS encoder or trunk "
+                f"the critics share) and sac.bootstrap_reach: false (got {self.model.variant!r} and {self.sac.bootstrap_reach}); "
                 f"valid sac.ibs_encoder values: {IBS_ENCODERS}"
             )
         if self.adapter.trained and self.collector.backend == "ray":

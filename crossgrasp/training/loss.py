@@ -199,11 +199,21 @@ class SharedEncoderSACLoss(ImmediateReachSACLoss):
     `SoftUpdate` as the target critics) for the target critics. Three passes of the point encoder per update, one of
     them with a backward, against eight (three with a backward) for separate encoders.
 
+    With `sac.ibs_encoder: trunk` the shared stage is the actor's whole trunk (`actor_stages(actor, "trunk")`: the IBS
+    encoder, the token MLPs and the transformer, writing `keys.TRUNK_TOKENS`) and the critics are `TokenCritic` heads
+    over its tokens with the action, with no target trunk (`target_encoder` False): two trunk passes per update (one
+    with a backward) instead of eight transformer and point-encoder passes; the actor loss trains only the actor's
+    heads.
+
     Args:
         actor_network: the actor over the embeddings (`actor_stages`' second value; its network is the acting
             actor's, so the policy file is unchanged).
         qvalue_network: `make_critic(..., reach_head=True, ibs_encoder="shared")`.
-        encoder_network: the actor's IBS encoder as a TensorDictModule (`actor_stages`' first value).
+        encoder_network: the actor's shared stage as a TensorDictModule (`actor_stages`' first value): its IBS
+            encoder, or its trunk.
+        target_encoder: keep a target copy of the shared stage for the target critics (moved by the `SoftUpdate`);
+            False: the target critics read the stage's own embeddings of s', computed once, without gradients, for
+            the actor's next action too (DrQ-v2's layout, Yarats et al. 2021; one pass fewer per update).
         gamma, step_penalty, **kwargs: as for `ImmediateReachSACLoss`.
 
     Example:
@@ -216,20 +226,29 @@ class SharedEncoderSACLoss(ImmediateReachSACLoss):
     encoder_network_params: TensorDictParams
     target_encoder_network_params: TensorDictParams
 
-    def __init__(self, actor_network, qvalue_network, *, encoder_network, gamma: float, step_penalty: float, **kwargs):
+    def __init__(
+        self, actor_network, qvalue_network, *, encoder_network, gamma: float, step_penalty: float,
+        target_encoder: bool = True, **kwargs,
+    ) -> None:  # fmt: skip
+        shared = list(encoder_network.out_keys)
+        if shared not in ([*_EMBEDDINGS], [keys.TRUNK_TOKENS]):
+            raise ValueError(
+                f"the encoder must write {list(_EMBEDDINGS)} (actor_stages(actor, 'shared')) or "
+                f"{[keys.TRUNK_TOKENS]} (actor_stages(actor, 'trunk')), this one writes {shared}"
+            )
         for what, module in (("critic", qvalue_network), ("actor", actor_network)):
-            if not set(_EMBEDDINGS) <= set(module.in_keys):
+            if not set(shared) <= set(module.in_keys):
                 raise ValueError(
-                    f"SharedEncoderSACLoss needs an {what} that reads {list(_EMBEDDINGS)} (make_critic(..., "
-                    f"ibs_encoder='shared'), actor_stages(actor)); this one reads {module.in_keys}"
+                    f"SharedEncoderSACLoss needs an {what} that reads {shared}, what its encoder writes (make_critic(..., "
+                    f"ibs_encoder='shared' or 'trunk'), actor_stages(actor, the same)); this one reads {module.in_keys}"
                 )
-        if list(encoder_network.out_keys) != list(_EMBEDDINGS):
-            raise ValueError(f"the encoder must write {list(_EMBEDDINGS)}, this one writes {encoder_network.out_keys}")
         super().__init__(
             actor_network, qvalue_network, gamma=gamma, step_penalty=step_penalty, reuse_critic_embeddings=False,
             **kwargs,
         )  # fmt: skip
-        self.convert_to_functional(encoder_network, "encoder_network", create_target_params=True)
+        self.__dict__["_shared_keys"] = tuple(shared)
+        self.__dict__["_target_encoder"] = bool(target_encoder)
+        self.convert_to_functional(encoder_network, "encoder_network", create_target_params=target_encoder)
 
     def _encode(self, tensordict: TensorDictBase, params: TensorDictBase) -> None:
         with params.to_module(self.encoder_network, preserve_module_state=False):
@@ -240,11 +259,15 @@ class SharedEncoderSACLoss(ImmediateReachSACLoss):
         self._encode(tensordict, self.encoder_network_params)
 
     def _prepare_next(self, nxt: TensorDictBase, *, for_critics: bool) -> None:
-        """The embeddings of s': the encoder's for the actor, its target copy's for the target critics."""
-        self._encode(nxt, self.target_encoder_network_params if for_critics else self.encoder_network_params)
+        """The embeddings of s': the encoder's for the actor, its target copy's for the target critics (without a
+        target encoder, the actor's are kept for them)."""
+        if not for_critics:
+            self._encode(nxt, self.encoder_network_params)
+        elif self._target_encoder:
+            self._encode(nxt, self.target_encoder_network_params)
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        if keys.IBS_LOCAL not in tensordict:  # called alone (the critic warm-up): encode a copy's s
+        if self._shared_keys[0] not in tensordict:  # called alone (the critic warm-up): encode a copy's s
             tensordict = tensordict.copy()
             self._prepare(tensordict)
         return super().qvalue_v2_loss(tensordict)
@@ -253,9 +276,9 @@ class SharedEncoderSACLoss(ImmediateReachSACLoss):
         """SACLoss's actor loss on the embeddings of s, detached: the actor and the critics that score it read them,
         and SAC's actor gradient stops before the encoder."""
         td = tensordict.copy()
-        if keys.IBS_LOCAL not in td:
+        if self._shared_keys[0] not in td:
             with torch.no_grad():
                 self._prepare(td)
-        for k in _EMBEDDINGS:
+        for k in self._shared_keys:
             td.set(k, td.get(k).detach())
         return super().actor_loss(td)
