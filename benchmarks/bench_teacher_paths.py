@@ -19,6 +19,8 @@ ceiling of a perfect copy. Paths (the distillation recipe's settings, recipes/tr
 - ``straight``: the recipe's teacher (`grasps: straight`, grasps made at each start: straight in along the palm
   normal, no turn). It needs no stored grasps, so its episodes are drawn from every training object, not only those
   a store holds grasps of: the same seeds are other episodes than the other paths'.
+- ``straight_shift02`` / ``straight_shift06``: the same with the palm 2 / 6 cm (instead of 4) back along the
+  fingers' way from the line through the object's centre (`straight_shift`).
 
 With `--student RUN`, the student of a distillation run's checkpoint (RUN/checkpoint.pt) plays the same episodes
 alone (path ``student``, the run's own settings): the teacher against the student on the same episodes.
@@ -40,6 +42,7 @@ from crossgrasp.io import atomic_write_json
 
 OUT = Path(__file__).resolve().parent / "results" / "distill" / "teacher_paths.json"
 HANDS = ["shadow", "schunk_svh", "allegro", "mano", "rutgers"]
+_STRAIGHT = "close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, switch_ratio=1.0, grasps=straight"
 PATHS = {
     "joints": ["adapters=checkpoints/adapters", "observation.adapter_joints=measured",
                "observation.key_points_at=measured", "teacher=[close_keypoints=0.005]"],
@@ -53,6 +56,7 @@ PATHS = {
     "jacobian_target_direct_argmin": ["teacher=[close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, "
                                       "switch_ratio=1.0]"],
     "straight": [],
+    **{f"straight_shift{abs(round(100 * x)):02d}": [f"teacher=[{_STRAIGHT}, straight_shift={x}]"] for x in (-0.02, -0.06)},
 }  # fmt: skip
 TEACHER_IN = {"joints": "joints"}  # every other path: the teacher's policy-side action through the adapter
 

@@ -477,20 +477,30 @@ def test_through_an_adapter_at_the_joint_targets_the_servo_teacher_lifts():
         spec, TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005), adapter=adapter
     )
     try:
-        env.set_seed(1)
-        td = env.reset()
-        teacher.reset(GraspStore(GRASPS, spec.name).load(base.object_name), TeacherState.from_env(base),
-                      base.object_query, base.lookahead_stop)  # fmt: skip
-        for _ in range(200):
-            a = teacher.act(TeacherState.from_env(base))
-            td.set("action", torch.as_tensor(a.policy_action, dtype=torch.float32))
-            td = env.step(td)
-            if bool(td["next", "done"]):
-                break
-            td = td["next"]
+        td, _ = _through_adapter(env, teacher, GraspStore(GRASPS, spec.name))
     finally:
         env.close()
     assert bool(td["next", "stopped"]) and bool(td["next", "success"])
+
+
+def _through_adapter(env, teacher: GraspTeacher, store, seed: int = 1):
+    """Seed `seed` of `env` (the transform chain over a GraspEnv) played by `teacher` on the object's grasps in
+    `store` (None: a straight teacher's, made at the start), its policy-side actions through the env's
+    AdapterTransform: (the last step's TensorDict, the teacher's actions)."""
+    base = env.base_env
+    env.set_seed(seed)
+    td = env.reset()
+    grasps = None if store is None else store.load(base.object_name)
+    teacher.reset(grasps, TeacherState.from_env(base), base.object_query, base.lookahead_stop)
+    actions = []
+    for _ in range(200):
+        actions.append(teacher.act(TeacherState.from_env(base)))
+        td.set("action", torch.as_tensor(actions[-1].policy_action, dtype=torch.float32))
+        td = env.step(td)
+        if bool(td["next", "done"]):
+            break
+        td = td["next"]
+    return td, actions
 
 
 def test_straight_grasps_keep_the_starts_orientation_and_stop_where_the_palm_meets_the_object():
@@ -552,26 +562,18 @@ def test_a_straight_teacher_goes_straight_in_and_lifts_through_the_adapter():
     cfg = TeacherConfig(servo="keypoints", label_joints="target", close_keypoints=0.005, grasps="straight",
                         funnel=1.0, swing_clearance=0.0, switch_ratio=1.0)  # fmt: skip
     teacher = GraspTeacher(spec, cfg, adapter=chain[-2].adapter)
-    K = spec.num_fingers
     try:
         env.set_seed(1)
-        td = env.reset()
-        teacher.reset(None, TeacherState.from_env(base), base.object_query, base.lookahead_stop)
-        normal = teacher.hand_pose(TeacherState.from_env(base))[:3, 2]
-        phases, moves = [], []
-        for _ in range(200):
-            a = teacher.act(TeacherState.from_env(base))
-            phases.append(a.phase)
-            _, dp, dr, _ = ActionLayout.split_policy(a.policy_action, K)
-            if a.phase in ("reach", "approach"):
-                moves.append((dp, dr))
-            td.set("action", torch.as_tensor(a.policy_action, dtype=torch.float32))
-            td = env.step(td)
-            if bool(td["next", "done"]):
-                break
-            td = td["next"]
+        env.reset()
+        normal = teacher.hand_pose(TeacherState.from_env(base))[
+            :3, 2
+        ]  # the start's palm normal (seed 1's, again below)
+        td, actions = _through_adapter(env, teacher, None)
     finally:
         env.close()
+    phases = [a.phase for a in actions]
+    moves = [ActionLayout.split_policy(a.policy_action, spec.num_fingers)[1:3] for a in actions]
+    moves = [m for m, a in zip(moves, actions, strict=True) if a.phase in ("reach", "approach")]
     assert bool(td["next", "stopped"]) and bool(td["next", "success"]), phases
     # hardly turns: corrections of an object that moved, well under the rotation bound
     assert len(moves) > 10 and max(np.abs(dr).max() for _, dr in moves) < 0.05 * ACTION_LAYOUT.max_rotation
