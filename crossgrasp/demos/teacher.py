@@ -48,6 +48,12 @@ joints q, dp, dr, stop]
 from the current state (estimated steps of the reach; grasps whose hand would go below the table where the object
 now lies are skipped), at `reset`, after a retreat, and whenever the current one becomes unreachable.
 
+With `grasps: straight` (the distillation recipes) the grasps are not the store's but made at `reset` from the start
+(`straight_grasps`): the start's orientation (rolled by `straight_rolls`), the palm advanced along the line to the
+object's centre until it meets the object, the fingers part closed. The stored grasps are few per object and ~1.4 rad
+from the start on average, and which one the teacher heads for is not in a student's observation; a straight grasp
+is (RESULTS.md "Issue 22, fourth session"). "both" puts the stored grasps behind them.
+
 Example:
     >>> from crossgrasp.hands import load_hand
     >>> teacher = GraspTeacher(load_hand("allegro"))
