@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 DEMO_OBJECT = "005_tomato_soup_can"  # the YCB object of the IBS picture
-STUDENT_HANDS = ("shadow", "allegro", "schunk_svh")  # the hands the demo drives the shipped student with
+STUDENT_HANDS = ("shadow", "mano", "allegro")  # the hands the demo drives the shipped student with
 
 
 def shipped_hands() -> list[HandSummary]:
