@@ -38,12 +38,15 @@ rounds:
   clone_threads: 2         # the cloning updates on both cores (the workers wait meanwhile)
 teacher: [close_keypoints=0.005, servo=keypoints, funnel=1.0, swing_clearance=0.0, switch_ratio=1.0, grasps=straight]
                        # the teacher steps in key point space through the student's adapter and labels its own
-                       # requests; closed when the key points are within 5 mm of the grasp's. The rest makes its
-                       # labels a function of the state a student can follow (RESULTS.md "Issue 22, third session"):
-                       # funnel: a hand off the approach line by up to the distance it is back along it approaches,
-                       # correcting on the way, instead of reaching back out to the pre-grasp; swing_clearance 0: the
-                       # reach does not swing out around the object; switch_ratio 1: at every reach step the grasp
-                       # is the one reachable soonest from where the hand is, whatever it chose before
+                       # requests; closed when the key points are within 5 mm of the grasp's. grasps: straight: its
+                       # grasps are made at each start, straight in along the palm normal with the start's
+                       # orientation (TeacherConfig.grasps; RESULTS.md "Issue 22, fourth session"): a student sees
+                       # what they are, where it could not see which stored grasp a teacher chose (runs v3-v5), and
+                       # the episodes are drawn from every training object but the validation split's, not only the
+                       # ~320 a store holds grasps of. The rest keeps the labels a function of the state: funnel: a
+                       # hand off the approach line by up to the distance it is back along it approaches, correcting
+                       # on the way; swing_clearance 0: no swing out around the object; switch_ratio 1: at every reach
+                       # step the grasp is the one reachable soonest from where the hand is
 buffer_capacity: 60000     # per hand: 20 rounds (240 + 19 x 120 episodes, ~150 states each) ~75k; the last 60k kept
 validation:                # training-distribution objects no grasp store holds (the odd-numbered blobs; checked)
   objects: [blob_001, blob_003, blob_005, blob_007, blob_009, blob_011, blob_013, blob_015, blob_017, blob_019, blob_021, blob_023, blob_025, blob_027, blob_029, blob_031, blob_033, blob_035, blob_037, blob_039, blob_041, blob_043, blob_045, blob_047, blob_049, blob_051, blob_053, blob_055, blob_057, blob_059, blob_061, blob_063, blob_065, blob_067, blob_069, blob_071, blob_073, blob_075, blob_077, blob_079, blob_081, blob_083, blob_085, blob_087, blob_089, blob_091, blob_093, blob_095]
