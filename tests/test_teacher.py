@@ -592,3 +592,23 @@ def test_straight_grasps_need_the_objects_mesh_and_a_roll():
         env.close()
     with pytest.raises(ValueError, match="straight_rolls"):
         TeacherConfig(grasps="both", straight_rolls=())
+
+
+def test_with_both_the_stored_grasps_come_after_the_straight_ones():
+    spec, env = _env(*CASES[0])
+    store = GraspStore(GRASPS, spec.name)
+    try:
+        env.set_seed(0)
+        env.reset()
+        state = TeacherState.from_env(env)
+        grasps = store.load(env.object_name)
+        both = GraspTeacher(spec, TeacherConfig(grasps="both"))
+        i = both.reset(grasps, state, env.object_query)
+        stored = GraspTeacher(spec, TeacherConfig())
+        stored.reset(grasps, state, env.object_query)
+    finally:
+        env.close()
+    M = len(both.grasps[0]) - len(grasps)
+    assert 1 <= M <= 3 and i < M  # a straight grasp is chosen first
+    assert np.allclose(both.grasps[0][M:], stored.grasps[0]) and np.allclose(both.backoff[M:], stored.backoff)
+    assert (both.penalty[M:] >= both.cfg.stored_penalty).all() and (both.penalty[:M] < both.cfg.stored_penalty).all()
