@@ -130,7 +130,7 @@ class EmbeddingCritic(CrossHandCritic):
 
 
 class TokenCritic(nn.Module):
-    """Q from the actor's trunk: the tokens after its transformer (`CrossHandPolicy.trunk`) and the action.
+    """Q from the actor's trunk: the tokens after its transformer (`trunk_tokens`) and the action.
 
     The shared-trunk layout (`SACSettings.ibs_encoder: trunk`; not the paper's, whose critics are transformers of their
     own): the action enters after the trunk, so one trunk pass per observation serves the actor and both critics.

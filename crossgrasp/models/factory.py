@@ -153,15 +153,16 @@ class _IBSStage(nn.Module):
         return ibs_embeddings(self.encoder, s_key, ibs, self.max_fingers)
 
 
-class _FromEmbeddings(nn.Module):
-    """A network's `from_embeddings` as a module's forward (the stage after its IBS encoder)."""
+class _Call(nn.Module):
+    """One of a network's methods as a module's forward (a stage after its IBS encoder or its trunk:
+    ``from_embeddings``, ``from_tokens``)."""
 
-    def __init__(self, net: nn.Module) -> None:
+    def __init__(self, net: nn.Module, method: str) -> None:
         super().__init__()
-        self.net = net
+        self.net, self.method = net, method
 
     def forward(self, *inputs: torch.Tensor):
-        return self.net.from_embeddings(*inputs)
+        return getattr(self.net, self.method)(*inputs)
 
 
 def critic_stages(critic: ValueOperator) -> tuple[TensorDictModule, TensorDictModule] | None:
@@ -180,7 +181,7 @@ def critic_stages(critic: ValueOperator) -> tuple[TensorDictModule, TensorDictMo
         return None
     emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
     encoder = TensorDictModule(_IBSStage(inner.embed.ibs, inner.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
-    rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb, "action"], list(critic.out_keys))
+    rest = TensorDictModule(_Call(net, "from_embeddings"), [keys.S_KEY, *emb, "action"], list(critic.out_keys))
     return encoder, rest
 
 
@@ -201,17 +202,6 @@ class _Trunk(nn.Module):
         )
 
 
-class _FromTokens(nn.Module):
-    """A `CrossHandPolicy`'s heads (`from_tokens`) as a module's forward."""
-
-    def __init__(self, net: nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, s_key: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.net.from_tokens(s_key, tokens)
-
-
 def actor_stages(actor: ProbabilisticActor, stage: str = "shared") -> tuple[TensorDictModule, ProbabilisticActor]:
     """A transformer actor from `make_actor` as a shared stage and an actor over the rest of its network that reads
     what that stage writes: the shared layouts (`crossgrasp.training.loss.SharedEncoderSACLoss`). `stage` (an
@@ -230,10 +220,10 @@ def actor_stages(actor: ProbabilisticActor, stage: str = "shared") -> tuple[Tens
     if stage == "shared":
         emb = [keys.IBS_LOCAL, keys.IBS_GLOBAL]
         encoder = TensorDictModule(_IBSStage(net.embed.ibs, net.config.max_fingers), [keys.S_KEY, keys.IBS], emb)
-        rest = TensorDictModule(_FromEmbeddings(net), [keys.S_KEY, *emb], ["loc", "scale"])
+        rest = TensorDictModule(_Call(net, "from_embeddings"), [keys.S_KEY, *emb], ["loc", "scale"])
     elif stage == "trunk":
         encoder = TensorDictModule(_Trunk(net), [keys.S_KEY, keys.IBS], [keys.TRUNK_TOKENS])
-        rest = TensorDictModule(_FromTokens(net), [keys.S_KEY, keys.TRUNK_TOKENS], ["loc", "scale"])
+        rest = TensorDictModule(_Call(net, "from_tokens"), [keys.S_KEY, keys.TRUNK_TOKENS], ["loc", "scale"])
     else:
         raise ValueError(f"actor_stages: stage must be 'shared' or 'trunk', got {stage!r}")
     high = dist.distribution_kwargs["high"]

@@ -110,8 +110,8 @@ def trunk_tokens(
     embed: TokenEmbedder, encoder: TransformerEncoder, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor
 ) -> torch.Tensor:
     """A policy's tokens after its transformer over leading batch dims: s_key (..., 6(K+1)), the IBS embeddings
-    (..., K+1, d), (..., d) -> (..., 2K + 2, d) (`CrossHandPolicy.trunk`; the modules are passed, so that a stage
-    holding only them, not the heads, can run it)."""
+    (..., K+1, d), (..., d) -> (..., 2K + 2, d) (`CrossHandPolicy.from_embeddings` before its heads; the modules are
+    passed, so that a stage holding only them, not the heads, can run it: `crossgrasp.models.actor_stages`)."""
     batch = s_key.shape[:-1]
     s_key, local, glob = (
         s_key.reshape(-1, s_key.shape[-1]),
@@ -350,20 +350,11 @@ class CrossHandPolicy(nn.Module):
         self, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Everything after the IBS encoder: s_key (..., 6(K+1)) and `encode`'s embeddings -> loc, scale."""
-        return self.from_tokens(s_key, self.tokens_from_embeddings(s_key, local, glob))
-
-    def trunk(self, s_key: torch.Tensor, ibs: torch.Tensor) -> torch.Tensor:
-        """The network up to its heads: s_key (..., 6(K+1)), ibs (..., n, F) -> the tokens after the transformer
-        (..., 2K + 2, d). The shared-trunk layout (`crossgrasp.training.loss.SharedEncoderSACLoss` with
-        `sac.ibs_encoder: trunk`) hands them to the critics too."""
-        return trunk_tokens(self.embed, self.encoder, s_key, *self.encode(s_key, ibs))
-
-    def tokens_from_embeddings(self, s_key: torch.Tensor, local: torch.Tensor, glob: torch.Tensor) -> torch.Tensor:
-        """The tokens after the transformer from `encode`'s embeddings: (..., 2K + 2, d)."""
-        return trunk_tokens(self.embed, self.encoder, s_key, local, glob)
+        return self.from_tokens(s_key, trunk_tokens(self.embed, self.encoder, s_key, local, glob))
 
     def from_tokens(self, s_key: torch.Tensor, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The heads: s_key (..., 6(K+1)) (for K) and `trunk`'s tokens (..., 2K + 2, d) -> loc, scale."""
+        """The heads: s_key (..., 6(K+1)) (for K) and the tokens after the transformer (..., 2K + 2, d, `trunk_tokens`)
+        -> loc, scale. The shared-trunk layout (`sac.ibs_encoder: trunk`) hands those tokens to the critics too."""
         batch = s_key.shape[:-1]
         K = infer_num_fingers(s_key, self.config.max_fingers)
         tokens = tokens.reshape(-1, *tokens.shape[-2:])

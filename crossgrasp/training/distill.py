@@ -501,12 +501,13 @@ class DistillRun:
             )  # fmt: skip
 
         self.hands: dict[str, _Hand] = {}
+        val_set = set(val)
         for name in config.hands:
             spec = load_hand(name)
             store = GraspStore(config.store, spec.name)
             labels_at = f"label_joints={config.observation.adapter_joints}"  # where the student's adapter stands
             have = {n for n, g in store.scan().items() if len(g)}
-            leaked = sorted(have & set(val))
+            leaked = sorted(have & val_set)
             if leaked:
                 raise ValueError(
                     f"validation.objects: {leaked[:5]} have grasps of {spec.name} in {store.folder}; the validation "
@@ -514,7 +515,7 @@ class DistillRun:
                 )
             tcfg = teacher_config(spec.name, [*config.teacher, labels_at])
             if tcfg.grasps == "straight":  # straight grasps need no store: every object but the validation split's
-                names = [n for n in full.names if n not in set(val)]
+                names = [n for n in full.names if n not in val_set]
             else:
                 names = [n for n in full.names if n in have]
             if config.object_limit is not None:
